@@ -1,0 +1,55 @@
+# Two commands on a fresh machine: `make demo` (a tiny end-to-end co-design on CPU) and `make test`.
+PY      ?= python3
+VENV    ?= .venv
+VPY     := $(VENV)/bin/python
+STAMP   := $(VENV)/.installed
+ARGS    ?=
+TORCH   ?= torch==2.13.0
+
+.PHONY: install test test-fast demo pretrain finetune evaluate codesign heatmap report bench stand clean
+
+install: $(STAMP)
+
+# The CPU build of torch first (a plain `torch` would pull a multi-GB CUDA build); then the package, editable.
+$(STAMP): pyproject.toml
+	test -x $(VPY) || $(PY) -m venv $(VENV)
+	$(VPY) -m pip install -q --upgrade pip
+	$(VPY) -m pip install -q "$(TORCH)"
+	$(VPY) -m pip install -q -e ".[dev]"
+	touch $(STAMP)
+
+test: install
+	$(VPY) -m pytest -q $(ARGS)
+
+test-fast: install
+	$(VPY) -m pytest -q -m "not slow" $(ARGS)
+
+demo: install
+	$(VPY) -m codesign.demo $(ARGS)
+
+pretrain: install
+	$(VPY) -m parkour.pretrain $(ARGS)
+
+finetune: install
+	$(VPY) -m parkour.finetune $(ARGS)
+
+evaluate: install
+	$(VPY) -m parkour.evaluate $(ARGS)
+
+codesign: install
+	$(VPY) -m codesign.run $(ARGS)
+
+heatmap: install
+	$(VPY) -m codesign.heatmap $(ARGS)
+
+report: install
+	$(VPY) -m codesign.report $(ARGS)
+
+bench: install
+	$(VPY) -m envs.bench $(ARGS)
+
+stand: install
+	$(VPY) -m envs.stand $(ARGS)
+
+clean:
+	rm -rf $(VENV) outputs .pytest_cache

@@ -1,0 +1,272 @@
+"""Parkour terrain: one shared heightfield of difficulty rows x type columns (Extreme Parkour layout).
+
+Tile (level i, column j) covers world x in [i*L, (i+1)*L), y in [j*W, (j+1)*W) (L = tile_length along the running
+direction +x, W = tile_width); a flat border surrounds the grid.  Heights are metres, indexed [row=y, col=x]; heights[r, c]
+is the terrain height at the vertex (origin_x + c*res, origin_y + r*res), which is also how MuJoCo interpolates its hfield.
+
+Each tile: a flat start platform, then `num_obstacles` obstacles, one per equal slot, then an end margin.
+Waypoints per tile: start, one per obstacle (gap centre / platform top centre / hurdle / stair tread), end.
+Metadata per obstacle: its value (gap width, platform height, hurdle height, step height) so evaluation can report the
+farthest gap / highest platform the robot got past.  An edge mask (noise-free field, cells within `edge_width` of a height
+jump) feeds the clearance reward.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+TILE_TYPES = ("flat", "gap", "platform", "hurdle", "step")
+TYPE_ID = {name: i for i, name in enumerate(TILE_TYPES)}
+
+
+@dataclass
+class Terrain:
+    heights: np.ndarray          # (ny, nx) float32 metres, [row=y, col=x]
+    edge_mask: np.ndarray        # (ny, nx) bool, within edge_width of an edge
+    origin_xy: tuple             # world xy of heights[0, 0]
+    resolution: float
+    num_rows: int                # difficulty levels
+    num_cols: int                # type columns
+    tile_length: float
+    tile_width: float
+    tile_type: np.ndarray        # (R, C) int, index into TILE_TYPES
+    difficulty: np.ndarray       # (R, C, n_obs) float in [0, 1] used for each obstacle
+    goals: np.ndarray            # (R, C, G, 2) world xy, G = n_obs + 2
+    spawn_xy: np.ndarray         # (R, C, 2) world xy of the spawn point
+    obstacle_value: np.ndarray   # (R, C, n_obs) gap width / platform height / hurdle height / step height (m)
+    obstacle_x: np.ndarray       # (R, C, n_obs, 2) world x extent [x0, x1) of each obstacle
+    obstacle_depth: np.ndarray   # (R, C, n_obs) pit depth for gaps (0 otherwise)
+
+    @property
+    def num_goals(self) -> int:
+        return self.goals.shape[2]
+
+    def height_at(self, x: float, y: float) -> float:
+        """Nearest-vertex height (numpy, for tests and spawning)."""
+        c = int(round((x - self.origin_xy[0]) / self.resolution))
+        r = int(round((y - self.origin_xy[1]) / self.resolution))
+        return float(self.heights[r, c])
+
+
+def _lerp(rng_pair, d):
+    lo, hi = rng_pair
+    return lo + (hi - lo) * d
+
+
+def column_types(task_cfg, num_cols: int) -> list[str]:
+    """Assign a tile type to each column from the task's proportions (cumulative, as EP)."""
+    names = [n for n in task_cfg["proportions"] if float(task_cfg["proportions"][n]) > 0]
+    for n in names:
+        if n not in TYPE_ID:
+            raise ValueError(f"unknown tile type {n!r}; known: {TILE_TYPES}")
+    p = np.array([float(task_cfg["proportions"][n]) for n in names])
+    cum = np.cumsum(p / p.sum())
+    out = []
+    for j in range(num_cols):
+        choice = (j + 0.5) / num_cols
+        out.append(names[int(np.searchsorted(cum, choice))])
+    return out
+
+
+def generate(env_terrain_cfg, task_cfg, seed: int | None = None) -> Terrain:
+    """Build the heightfield and tile metadata. env_terrain_cfg = cfg.env.terrain, task_cfg = cfg.task.terrain."""
+    tc = env_terrain_cfg
+    res = float(tc["resolution"])
+    R, C = int(tc["num_rows"]), int(tc["num_cols"])
+    L, W = float(tc["tile_length"]), float(tc["tile_width"])
+    border = float(tc["border"])
+    n_obs = int(tc["num_obstacles"])
+    rng = np.random.default_rng(int(tc["seed"]) if seed is None else seed)
+    ladder = bool(task_cfg.get("ladder", False))
+
+    def cells(m):
+        return int(round(m / res))
+
+    tl, tw, bc = cells(L), cells(W), cells(border)
+    nx, ny = R * tl + 2 * bc + 1, C * tw + 2 * bc + 1
+    base = np.zeros((ny, nx), np.float64)          # noise-free field (edge mask is computed on it)
+    noise = np.zeros((ny, nx), np.float64)
+    origin = (-border, -border)
+    types = column_types(task_cfg, C)
+
+    tile_type = np.zeros((R, C), np.int64)
+    difficulty = np.zeros((R, C, n_obs))
+    goals = np.zeros((R, C, n_obs + 2, 2))
+    spawn = np.zeros((R, C, 2))
+    value = np.zeros((R, C, n_obs))
+    ox = np.zeros((R, C, n_obs, 2))
+    depth_out = np.zeros((R, C, n_obs))
+
+    start = float(tc["start_platform"])
+    end_margin = float(tc["end_margin"])
+    slot = (L - start - end_margin) / n_obs
+    lat = float(tc["lateral_offset"])
+    rough = tc["roughness"]
+    vres = float(tc["vertical_resolution"])
+    params = task_cfg["params"]
+
+    for i in range(R):
+        for j in range(C):
+            kind = types[j]
+            tile_type[i, j] = TYPE_ID[kind]
+            x0, y0 = i * L, j * W
+            c0, r0 = bc + i * tl, bc + j * tw                      # vertex index of the tile corner
+            yc = y0 + W / 2
+            spawn[i, j] = (x0 + float(tc["spawn_x"]), yc)
+            goals[i, j, 0] = (x0 + start - 0.5, yc)
+            goals[i, j, -1] = (x0 + L - end_margin / 2, yc)
+            ys = slice(r0, r0 + tw)
+            level = 0.0                                            # current floor height (steps climb)
+            for k in range(n_obs):
+                # difficulty: the tile's level, or a ladder from this level to the next across the tile
+                d = i / max(R - 1, 1)
+                if ladder:
+                    d = (i + k / n_obs) / max(R - 1, 1)
+                d = float(min(d, 1.0))
+                difficulty[i, j, k] = d
+                s0 = x0 + start + k * slot                         # slot start (world x)
+                gy = yc + rng.uniform(-lat, lat)
+                if kind == "flat":
+                    gx = s0 + slot / 2
+                    xa, xb, v = gx, gx, 0.0
+                elif kind == "gap":
+                    p = params["gap"]
+                    w = _lerp(p["width"], d)
+                    margin = float(p["landing"])
+                    xa = s0 + rng.uniform(margin, max(margin, slot - w - margin))
+                    xb = xa + w
+                    dep = rng.uniform(*p["depth"])
+                    base[ys, cells(xa - x0) + c0: cells(xb - x0) + c0] = -dep
+                    depth_out[i, j, k] = dep
+                    gx, v = (xa + xb) / 2, w
+                elif kind == "platform":
+                    p = params["platform"]
+                    h = _lerp(p["height"], d)
+                    ln = rng.uniform(*p["length"])
+                    ln = min(ln, slot - 2 * float(p["approach"]))
+                    xa = s0 + rng.uniform(float(p["approach"]), slot - ln - float(p["approach"]) + 1e-9)
+                    xb = xa + ln
+                    base[ys, cells(xa - x0) + c0: cells(xb - x0) + c0] = h
+                    gx, v = (xa + xb) / 2, h
+                elif kind == "hurdle":
+                    p = params["hurdle"]
+                    h = rng.uniform(_lerp(p["height_lo"], d), _lerp(p["height_hi"], d))
+                    t = _lerp(p["thickness"], d)
+                    xa = s0 + rng.uniform(float(p["approach"]), slot - t - float(p["approach"]))
+                    xb = xa + t
+                    base[ys, cells(xa - x0) + c0: cells(xb - x0) + c0] = h
+                    gx, v = (xa + xb) / 2, h
+                elif kind == "step":
+                    # up-then-down stair: the first half of the obstacles climb by h, the second half descend
+                    p = params["step"]
+                    h = _lerp(p["height"], d)
+                    up = k < n_obs // 2
+                    xa, xb = s0 + slot / 2, s0 + slot               # riser at mid-slot, tread to the slot end
+                    level = level + h if up else level - h
+                    base[ys, cells(xa - x0) + c0: c0 + tl] = level  # later risers overwrite the rest of the tile
+                    gx, v = s0 + slot * 0.75, h
+                else:  # pragma: no cover
+                    raise ValueError(kind)
+                goals[i, j, k + 1] = (gx, gy)
+                value[i, j, k] = v
+                ox[i, j, k] = (xa, xb)
+            amp = rng.uniform(*rough)
+            sl = (slice(r0, r0 + tw + 1), slice(c0, c0 + tl + 1))
+            noise[sl] = np.round(rng.uniform(-amp, amp, size=base[sl].shape) / vres) * vres
+    heights = (base + noise).astype(np.float32)
+    edge = edge_mask(base, float(tc["edge_threshold"]), max(1, int(round(float(tc["edge_width"]) / res))))
+    return Terrain(heights=heights, edge_mask=edge, origin_xy=origin, resolution=res, num_rows=R, num_cols=C,
+                   tile_length=L, tile_width=W, tile_type=tile_type, difficulty=difficulty, goals=goals,
+                   spawn_xy=spawn, obstacle_value=value, obstacle_x=ox, obstacle_depth=depth_out)
+
+
+def edge_mask(h: np.ndarray, threshold: float, dilate: int) -> np.ndarray:
+    """Cells adjacent to a height jump > threshold along x or y, dilated by `dilate` cells (EP: 1 cell = 5 cm)."""
+    m = np.zeros(h.shape, bool)
+    dx = np.abs(np.diff(h, axis=1)) > threshold
+    dy = np.abs(np.diff(h, axis=0)) > threshold
+    m[:, :-1] |= dx
+    m[:, 1:] |= dx
+    m[:-1, :] |= dy
+    m[1:, :] |= dy
+    out = m.copy()
+    for s in range(1, dilate + 1):
+        out[:, s:] |= m[:, :-s]
+        out[:, :-s] |= m[:, s:]
+        out[s:, :] |= m[:-s, :]
+        out[:-s, :] |= m[s:, :]
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------------------------
+# torch side: height scan, edge lookup, curriculum
+# ---------------------------------------------------------------------------------------------------------------------
+def scan_grid(scan_cfg, device) -> torch.Tensor:
+    """EP's measured points relative to the base (yaw frame): (P, 2), x-major (12 x 11 = 132 by default)."""
+    x = torch.linspace(float(scan_cfg["x"][0]), float(scan_cfg["x"][1]), int(scan_cfg["x"][2]), device=device)
+    y = torch.linspace(float(scan_cfg["y"][0]), float(scan_cfg["y"][1]), int(scan_cfg["y"][2]), device=device)
+    gx, gy = torch.meshgrid(x, y, indexing="ij")
+    return torch.stack([gx.reshape(-1), gy.reshape(-1)], dim=-1)
+
+
+class HeightSampler:
+    """Bilinear lookup of the shared heightfield on the device (the same array the physics uses)."""
+
+    def __init__(self, terrain: Terrain, device):
+        self.device = torch.device(device)
+        self.h = torch.as_tensor(terrain.heights, dtype=torch.float32, device=self.device)
+        self.edge = torch.as_tensor(terrain.edge_mask, dtype=torch.bool, device=self.device)
+        self.x0, self.y0 = float(terrain.origin_xy[0]), float(terrain.origin_xy[1])
+        self.res = float(terrain.resolution)
+        self.ny, self.nx = self.h.shape
+
+    def _frac_index(self, xy: torch.Tensor):
+        u = ((xy[..., 0] - self.x0) / self.res).clamp(0, self.nx - 1.001)
+        v = ((xy[..., 1] - self.y0) / self.res).clamp(0, self.ny - 1.001)
+        return u, v
+
+    def heights(self, xy: torch.Tensor) -> torch.Tensor:
+        """xy (..., 2) world -> (...) terrain height, bilinear between vertices, clamped at the border."""
+        u, v = self._frac_index(xy)
+        c0, r0 = u.floor().long(), v.floor().long()
+        fu, fv = u - c0, v - r0
+        h = self.h
+        h00 = h[r0, c0]
+        h01 = h[r0, c0 + 1]
+        h10 = h[r0 + 1, c0]
+        h11 = h[r0 + 1, c0 + 1]
+        return (h00 * (1 - fu) + h01 * fu) * (1 - fv) + (h10 * (1 - fu) + h11 * fu) * fv
+
+    def on_edge(self, xy: torch.Tensor) -> torch.Tensor:
+        """xy (..., 2) -> bool (...) whether the nearest vertex is in the edge mask."""
+        u, v = self._frac_index(xy)
+        return self.edge[v.round().long(), u.round().long()]
+
+    def scan(self, base_pos: torch.Tensor, yaw: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+        """Heights at the yaw-rotated scan points around each base: (N, P) world heights."""
+        c, s = torch.cos(yaw)[:, None], torch.sin(yaw)[:, None]
+        px, py = points[None, :, 0], points[None, :, 1]
+        wx = base_pos[:, None, 0] + c * px - s * py
+        wy = base_pos[:, None, 1] + s * px + c * py
+        return self.heights(torch.stack([wx, wy], dim=-1))
+
+
+def update_levels(levels: torch.Tensor, distance: torch.Tensor, v_cmd: torch.Tensor, episode_s: float,
+                  all_goals: torch.Tensor, cur_cfg, num_rows: int, generator: torch.Generator | None = None):
+    """EP curriculum: promote if the robot went > promote*v_cmd*T (or reached every goal), demote if < demote*v_cmd*T.
+    Beyond the top: saturate (default) or a random level ("random", as EP)."""
+    target = v_cmd * episode_s
+    up = (distance > float(cur_cfg["promote"]) * target) | all_goals
+    down = (distance < float(cur_cfg["demote"]) * target) & ~up
+    new = levels + up.long() - down.long()
+    new = new.clamp(min=0)
+    over = new >= num_rows
+    if str(cur_cfg["top"]) == "random":
+        rnd = torch.randint(0, num_rows, levels.shape, device=levels.device, generator=generator)
+        new = torch.where(over, rnd, new)
+    else:
+        new = new.clamp(max=num_rows - 1)
+    return new
