@@ -89,7 +89,8 @@ def _same(a, b) -> bool:
 class TrialRecord:
     """Writer/reader of one run dir's record. Holds an exclusive lock so two processes never interleave trials."""
 
-    def __init__(self, run_dir: Path, meta: dict, *, resume: bool = True):
+    def __init__(self, run_dir: Path, meta: dict, *, resume: bool = True, identity_keys=IDENTITY_KEYS):
+        self.identity_keys = tuple(identity_keys)
         self.run_dir = Path(run_dir)
         self.path = self.run_dir / RECORD_NAME
         self.run_dir.mkdir(parents=True, exist_ok=True)
@@ -111,7 +112,7 @@ class TrialRecord:
             old, events, torn = read_record(self.path)
             if old is None:
                 raise CodesignError(f"{self.path} holds no meta record; refusing to append to it")
-            for key in IDENTITY_KEYS:
+            for key in self.identity_keys:
                 if not _same(old.get(key), meta.get(key)):
                     raise CodesignError(
                         f"{self.path} is a record for {key}={old.get(key)!r}, this run has {key}={meta.get(key)!r}; "

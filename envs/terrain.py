@@ -56,6 +56,12 @@ def _lerp(rng_pair, d):
     return lo + (hi - lo) * d
 
 
+def _fits(kind: str, need: float, slot: float) -> None:
+    if need > slot + 1e-9:
+        raise ValueError(f"a {kind} needs {need:.2f} m but each obstacle slot is {slot:.2f} m: lengthen the tile "
+                         "or use fewer obstacles")
+
+
 def column_types(task_cfg, num_cols: int) -> list[str]:
     """Assign a tile type to each column from the task's proportions (cumulative, as EP)."""
     names = [n for n in task_cfg["proportions"] if float(task_cfg["proportions"][n]) > 0]
@@ -103,6 +109,8 @@ def generate(env_terrain_cfg, task_cfg, seed: int | None = None) -> Terrain:
     start = float(tc["start_platform"])
     end_margin = float(tc["end_margin"])
     slot = (L - start - end_margin) / n_obs
+    if slot <= 0:
+        raise ValueError(f"tile_length {L} leaves no room for obstacles after start {start} and end {end_margin}")
     lat = float(tc["lateral_offset"])
     rough = tc["roughness"]
     vres = float(tc["vertical_resolution"])
@@ -136,6 +144,7 @@ def generate(env_terrain_cfg, task_cfg, seed: int | None = None) -> Terrain:
                     p = params["gap"]
                     w = _lerp(p["width"], d)
                     margin = float(p["landing"])
+                    _fits(kind, w + 2 * margin, slot)
                     xa = s0 + rng.uniform(margin, max(margin, slot - w - margin))
                     xb = xa + w
                     dep = rng.uniform(*p["depth"])
@@ -146,6 +155,7 @@ def generate(env_terrain_cfg, task_cfg, seed: int | None = None) -> Terrain:
                     p = params["platform"]
                     h = _lerp(p["height"], d)
                     ln = rng.uniform(*p["length"])
+                    _fits(kind, float(p["length"][0]) + 2 * float(p["approach"]), slot)
                     ln = min(ln, slot - 2 * float(p["approach"]))
                     xa = s0 + rng.uniform(float(p["approach"]), slot - ln - float(p["approach"]) + 1e-9)
                     xb = xa + ln
@@ -155,6 +165,7 @@ def generate(env_terrain_cfg, task_cfg, seed: int | None = None) -> Terrain:
                     p = params["hurdle"]
                     h = rng.uniform(_lerp(p["height_lo"], d), _lerp(p["height_hi"], d))
                     t = _lerp(p["thickness"], d)
+                    _fits(kind, t + 2 * float(p["approach"]), slot)
                     xa = s0 + rng.uniform(float(p["approach"]), slot - t - float(p["approach"]))
                     xb = xa + t
                     base[ys, cells(xa - x0) + c0: cells(xb - x0) + c0] = h

@@ -1,0 +1,97 @@
+"""``make demo`` / ``python -m codesign.demo [codesign overrides]``: a tiny end-to-end co-design on CPU.
+
+1. the generalist: a checkpoint shipped in ``checkpoints/`` (newest ``*.pt``), else a short smoke pretrain
+   (Spatial-DR over ξ, discount-regularized PPO; ``codesign.demo.pretrain_overrides``);
+2. the co-design: ``codesign=demo experiment=smoke``: Sobol + qLogNEI trials, each a short fine-tune of the
+   generalist on a handful of identical robots of that ξ, then its evaluation (the real Newton + rsl-rl stack);
+3. the report (report.md, best_so_far.png, xi_pairs.png); its path is the last line printed.
+
+Extra arguments are Hydra overrides of the co-design config, e.g. ``task=high_jump codesign.n_trials=8``, or
+``checkpoint=PATH`` to skip step 1.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import sys
+import time
+from pathlib import Path
+
+from codesign.config import compose_config
+from codesign.space import CodesignError
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+def _hidden_dims(state_dict: dict) -> list[int]:
+    """Hidden layer widths of an rsl-rl MLP from its state dict (mlp.<i>.weight, last one is the output)."""
+    ws = sorted((int(k.split(".")[1]), v.shape[0]) for k, v in state_dict.items()
+                if k.startswith("mlp.") and k.endswith(".weight"))
+    return [w for _, w in ws[:-1]]
+
+
+def shipped_checkpoint() -> tuple[str, list[str]] | None:
+    """Newest checkpoints/*.pt and the overrides that give the demo its network layout and algorithm."""
+    ckpts = sorted((REPO_ROOT / "checkpoints").glob("*.pt"), key=lambda p: p.stat().st_mtime)
+    for path in reversed(ckpts):
+        try:
+            import torch
+
+            ck = torch.load(path, map_location="cpu", weights_only=False)
+            actor, critic = _hidden_dims(ck["actor_state_dict"]), _hidden_dims(ck["critic_state_dict"])
+            algo = (ck.get("infos") or {}).get("algo") or "dreg"
+        except Exception as e:  # not usable: say so and fall back to pretraining
+            print(f"[demo] ignoring {path}: {type(e).__name__}: {e}")
+            continue
+        return str(path), [f"algo={algo}", f"algo.actor.hidden_dims={actor}", f"algo.critic.hidden_dims={critic}"]
+    return None
+
+
+def main(argv: list[str] | None = None) -> int:
+    t_start = time.perf_counter()
+    overrides = list(sys.argv[1:] if argv is None else argv)
+    try:
+        base = compose_config("codesign", ["codesign=demo", "experiment=smoke", *overrides])
+        demo = base.codesign.demo
+        stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+        root = (REPO_ROOT / str(demo.out_root) / stamp).resolve()
+        extra: list[str] = []
+        if base.get("checkpoint"):
+            ckpt = str(base.checkpoint)
+            print(f"[demo] using checkpoint={ckpt}")
+        elif (shipped := shipped_checkpoint()) is not None:
+            ckpt, extra = shipped
+            print(f"[demo] using the shipped checkpoint {ckpt}")
+        else:
+            from parkour import api
+
+            print(f"[demo] 1/3 short smoke pretrain of the generalist -> {root / 'pretrain'}", flush=True)
+            t0 = time.perf_counter()
+            pcfg = api.load_config("pretrain", list(demo.pretrain_overrides) + [f"seed={base.seed}"])
+            ckpt = api.pretrain(pcfg, root / "pretrain")["checkpoint"]
+            print(f"[demo] pretrain done in {time.perf_counter() - t0:.0f} s: {ckpt}", flush=True)
+        cfg = compose_config("codesign", ["codesign=demo", "experiment=smoke",
+                                          f"runner.max_iterations={int(demo.finetune_iterations)}",
+                                          f"env.num_envs={int(demo.num_envs)}", *extra, *overrides,
+                                          f"checkpoint={ckpt}", f"run_dir={root / 'codesign'}"])
+        print(f"[demo] 2/3 co-design: {cfg.codesign.n_trials} trials on task={cfg.task.name} "
+              f"({cfg.codesign.n_init} Sobol, then qLogNEI), {cfg.runner.max_iterations} fine-tune iterations "
+              f"x {cfg.env.num_envs} robots each", flush=True)
+        from codesign.run import run_codesign
+
+        run_dir = run_codesign(cfg)
+    except CodesignError as e:
+        print(f"codesign.demo: error: {e}", file=sys.stderr)
+        return 2
+    except Exception as e:  # a JobError from the training stack (bad checkpoint, config)
+        if type(e).__name__ == "JobError":
+            print(f"codesign.demo: error: {e}", file=sys.stderr)
+            return 2
+        raise
+    print(f"[demo] 3/3 done in {time.perf_counter() - t_start:.0f} s")
+    print(f"[demo] report: {run_dir / 'report.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,150 @@
+"""The real fitness of a morphology: fine-tune the generalist on ξ, then evaluate it (paper eq. 2).
+
+``ours``          fine-tune from the pretrained checkpoint on ξ (parkour.api.finetune), evaluate the result.
+``online_pcodp``  evaluate the pretrained ξ-conditioned generalist on ξ as it is (Online-PCODP, Bjelonic 2023).
+``scratch``       standard training from scratch on ξ, then evaluate (the paper's "Standard Training"; costly).
+
+A candidate runs in this process or in a child process (``codesign.candidate_mode``). In a child, a segfault, an
+out-of-memory kill or a hang (``codesign.candidate_timeout_s``) only fails that trial; the child dies with us
+(PR_SET_PDEATHSIG), so a killed co-design run leaves no orphan training on the CPU.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+from codesign.space import CodesignError
+
+METHODS = ("ours", "online_pcodp", "scratch")
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+class CandidateError(RuntimeError):
+    """A candidate that failed; carries whatever timings it got so far so the record keeps them."""
+
+    def __init__(self, msg: str, **timings):
+        super().__init__(msg)
+        for k, v in timings.items():
+            setattr(self, k, v)
+
+
+def _with(cfg: DictConfig, overrides) -> DictConfig:
+    """cfg with a codesign.finetune / codesign.evaluate override block merged in (a copy; cfg is untouched).
+    ``resume`` is the co-design run's own flag; a candidate's fine-tune always starts fresh in its trial dir."""
+    return OmegaConf.merge(cfg, overrides or {}, {"resume": False})  # type: ignore[return-value]
+
+
+def _scalar_items(d: dict) -> dict:
+    return {k: v for k, v in d.items() if isinstance(v, (int, float, str, bool)) or v is None}
+
+
+def evaluate_candidate(cfg: DictConfig, xi: np.ndarray, method: str, checkpoint: str | None, trial_dir: Path) -> dict:
+    """Fine-tune (per method) and evaluate one ξ in this process. Returns the loop's result dict."""
+    from parkour import api  # imported late: the loop and its tests never need the simulator
+
+    trial_dir = Path(trial_dir)
+    xi_list = [float(v) for v in np.asarray(xi).ravel()]
+    cd = cfg.get("codesign", {}) or {}
+    ft_s, iterations, policy = 0.0, 0, checkpoint
+    if method in ("ours", "scratch"):
+        t0 = time.perf_counter()
+        try:
+            ft = api.finetune(_with(cfg, cd.get("finetune")), xi_list, checkpoint if method == "ours" else None,
+                              trial_dir / "finetune")
+        except Exception as e:
+            raise CandidateError(f"fine-tune failed: {type(e).__name__}: {e}", finetune_s=time.perf_counter() - t0) from e
+        ft_s = time.perf_counter() - t0
+        policy, iterations = str(ft["checkpoint"]), int(ft.get("iterations", 0))
+    elif method != "online_pcodp":
+        raise CodesignError(f"codesign.method must be one of {METHODS}, got {method!r}")
+    t1 = time.perf_counter()
+    try:
+        ev = api.evaluate(_with(cfg, cd.get("evaluate")), xi_list, policy, out_json=trial_dir / "eval.json")
+    except Exception as e:
+        raise CandidateError(f"evaluation failed: {type(e).__name__}: {e}", finetune_s=ft_s, iterations=iterations,
+                             checkpoint=policy, evaluate_s=time.perf_counter() - t1) from e
+    ev_s = time.perf_counter() - t1
+    out = {"fitness": float(ev["mean_return"]), "stderr": ev.get("stderr"), "iterations": iterations,
+           "finetune_s": ft_s, "evaluate_s": ev_s, "checkpoint": policy}
+    out.update({k: v for k, v in _scalar_items(ev).items()
+                if k not in ("mean_return", "stderr", "checkpoint", "wall_s", "task", "seed")})
+    return out
+
+
+def load_target(spec: str):
+    import importlib
+
+    module, _, name = spec.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def _die_with_parent():  # runs in the child between fork and exec
+    libc = ctypes.CDLL("libc.so.6", use_errno=True)
+    libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+
+
+class ParkourFitness:
+    """fitness(xi, trial_dir) -> result dict, for codesign.loop."""
+
+    def __init__(self, cfg: DictConfig, method: str, checkpoint: str | None, mode: str = "inprocess",
+                 timeout_s: float | None = None, target: str = "codesign.fitness:evaluate_candidate"):
+        if method not in METHODS:
+            raise CodesignError(f"codesign.method must be one of {METHODS}, got {method!r}")
+        if mode not in ("inprocess", "subprocess"):
+            raise CodesignError(f"codesign.candidate_mode must be inprocess or subprocess, got {mode!r}")
+        self.cfg, self.method, self.checkpoint, self.mode = cfg, method, checkpoint, mode
+        self.timeout_s = float(timeout_s) if timeout_s else None
+        self.target = target  # "module:function" with evaluate_candidate's signature (tests point it elsewhere)
+
+    def __call__(self, xi, trial_dir: Path) -> dict:
+        if self.mode == "inprocess":
+            return load_target(self.target)(self.cfg, xi, self.method, self.checkpoint, Path(trial_dir))
+        return self._subprocess(xi, Path(trial_dir))
+
+    def _subprocess(self, xi, trial_dir: Path) -> dict:
+        trial_dir.mkdir(parents=True, exist_ok=True)
+        job = trial_dir / "candidate.yaml"
+        result = trial_dir / "result.json"
+        result.unlink(missing_ok=True)
+        result.with_name("error.json").unlink(missing_ok=True)
+        OmegaConf.save(OmegaConf.create({"cfg": OmegaConf.to_container(self.cfg, resolve=True),
+                                         "xi": [float(v) for v in np.asarray(xi).ravel()], "method": self.method,
+                                         "checkpoint": self.checkpoint, "result": str(result),
+                                         "target": self.target}), job)
+        log = trial_dir / "candidate.log"
+        t0 = time.perf_counter()
+        with open(log, "ab") as lf:
+            proc = subprocess.Popen([sys.executable, "-m", "codesign.candidate", str(job)], cwd=REPO_ROOT,
+                                    stdout=lf, stderr=subprocess.STDOUT, start_new_session=True,
+                                    preexec_fn=_die_with_parent)
+            try:
+                rc = proc.wait(timeout=self.timeout_s)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+                raise CandidateError(f"candidate timed out after {self.timeout_s:g} s (log: {log})",
+                                     finetune_s=time.perf_counter() - t0) from None
+            except BaseException:  # KeyboardInterrupt / SystemExit: do not leave the child training
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+                raise
+        if rc != 0 or not result.exists():
+            err = result.with_name("error.json")
+            if err.exists():  # the child caught the exception and said what it was
+                info = json.loads(err.read_text())
+                raise CandidateError(f"{info.pop('error')} (log: {log})", **info)
+            tail = log.read_text(errors="replace").strip().splitlines()[-6:]
+            how = f"killed by signal {-rc}" if rc < 0 else f"exited with {rc}"
+            raise CandidateError(f"candidate process {how}: " + " | ".join(tail)[-1500:] + f" (log: {log})",
+                                 finetune_s=time.perf_counter() - t0)
+        return json.loads(result.read_text())

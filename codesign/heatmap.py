@@ -1,0 +1,164 @@
+"""``python -m codesign.heatmap checkpoint=PATH``: the paper's Fig. 6, fitness of one policy over 81 morphologies.
+
+A 9 × 9 grid (``heatmap.grid`` = [lo, hi, n]): the front legs' value v_F = ξ_FT = ξ_FS on the x axis, the hind legs'
+v_H = ξ_HT = ξ_HS on the y axis, i.e. ξ = [v_F, v_F, v_H, v_H]. Every cell is the evaluation of the given policy on
+that ξ (the generalist as is, like Online-PCODP in Fig. 6(a)), or, with ``heatmap.finetune=true``, of the policy
+fine-tuned on that ξ first (Fig. 6(d), ours). Written to ``out_dir``: heatmap.csv, heatmap.png and the record
+trials.jsonl the two are rebuilt from; rerunning the command resumes, re-evaluating no finished cell.
+"""
+
+from __future__ import annotations
+
+import csv
+import sys
+from pathlib import Path
+from typing import Callable
+
+import hydra
+import numpy as np
+from omegaconf import DictConfig, OmegaConf, open_dict
+
+from codesign.fitness import ParkourFitness
+from codesign.loop import CodesignLoop, LoopSettings
+from codesign.record import TrialRecord, finished_trials, load_run
+from codesign.run import resolve_checkpoint, task_name
+from codesign.space import CodesignError, SearchSpace
+
+IDENTITY = ("task", "bounds", "method", "xi_names", "grid", "checkpoint")
+
+
+def grid_values(spec, limits=(0.6, 1.4)) -> np.ndarray:
+    try:
+        lo, hi, n = float(spec[0]), float(spec[1]), int(spec[2])
+    except (TypeError, ValueError, IndexError):
+        raise CodesignError(f"heatmap.grid must be [low, high, n], got {spec!r}") from None
+    if n < 2:
+        raise CodesignError(f"heatmap.grid needs n >= 2 cells per axis, got {n}")
+    SearchSpace.from_bounds([lo, hi], limits)  # same bound checks as the co-design
+    return np.linspace(lo, hi, n)
+
+
+def cell_xi(front: float, hind: float) -> list[float]:
+    return [float(front), float(front), float(hind), float(hind)]
+
+
+class GridLoop(CodesignLoop):
+    """The co-design loop's record / resume / failure handling, with grid cells instead of BO proposals.
+    Trial k is cell (hind index k // n, front index k % n)."""
+
+    def __init__(self, *a, values: np.ndarray, **kw):
+        super().__init__(*a, **kw)
+        self.values = values
+
+    def _propose(self, next_id: int):
+        n = len(self.values)
+        ids = range(next_id, min(next_id + self.s.q, n * n))
+        xis = np.array([cell_xi(self.values[k % n], self.values[k // n]) for k in ids])
+        return self.space.to_unit(xis), "grid", 0.0
+
+
+def heatmap_matrix(meta: dict, events: list[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    lo, hi = meta["bounds"]
+    n = int(meta["grid"])
+    values = np.linspace(lo, hi, n)
+    m = np.full((n, n), np.nan)  # [hind index, front index]
+    for t in finished_trials(events):
+        if t["status"] == "done":
+            m[t["trial"] // n, t["trial"] % n] = t["fitness"]
+    return values, values, m
+
+
+def write_outputs(out_dir: Path, title: str | None = None) -> tuple[Path, Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    meta, events = load_run(out_dir)
+    front, hind, m = heatmap_matrix(meta, events)
+    n = len(front)
+    csv_path = Path(out_dir) / "heatmap.csv"
+    with open(csv_path.with_suffix(".csv.tmp"), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["front", "hind", *meta["xi_names"], "fitness", "stderr", "status", "goals_reached", "falls",
+                    "iterations", "finetune_s", "evaluate_s", "checkpoint", "error"])
+        by_id = {t["trial"]: t for t in finished_trials(events)}
+        for k in range(n * n):
+            t = by_id.get(k)
+            xi = cell_xi(front[k % n], hind[k // n])
+            if t is None:
+                w.writerow([f"{xi[0]:.4f}", f"{xi[2]:.4f}", *xi, "", "", "missing", "", "", "", "", "", "", ""])
+                continue
+            ev = t.get("eval") or {}
+            err = (t.get("error") or "").splitlines()[0] if t.get("error") else ""
+            w.writerow([f"{xi[0]:.4f}", f"{xi[2]:.4f}", *t["xi"], t.get("fitness"), t.get("stderr"), t["status"],
+                        ev.get("goals_reached"), ev.get("falls"), t.get("iterations"), t.get("finetune_s"),
+                        t.get("evaluate_s"), t.get("checkpoint"), err])
+    csv_path.with_suffix(".csv.tmp").replace(csv_path)
+
+    fig, ax = plt.subplots(figsize=(7.5, 6.2), layout="constrained")
+    step = front[1] - front[0]
+    ext = (front[0] - step / 2, front[-1] + step / 2, hind[0] - step / 2, hind[-1] + step / 2)
+    cmap = matplotlib.colormaps["viridis"].copy()
+    cmap.set_bad("lightgrey")
+    im = ax.imshow(np.ma.masked_invalid(m), origin="lower", extent=ext, cmap=cmap, aspect="equal")
+    finite = m[np.isfinite(m)]
+    mid = float(np.mean([finite.min(), finite.max()])) if finite.size else 0.0
+    for i in range(n):
+        for j in range(n):
+            v = m[i, j]
+            ax.text(front[j], hind[i], "×" if not np.isfinite(v) else f"{v:.3g}", ha="center", va="center",
+                    fontsize=7, color="black" if (not np.isfinite(v) or v > mid) else "white")
+    ax.set_xticks(front)
+    ax.set_yticks(hind)
+    ax.set_xticklabels([f"{v:.1f}" for v in front])
+    ax.set_yticklabels([f"{v:.1f}" for v in hind])
+    ax.set_xlabel("front legs  ξ_FT = ξ_FS")
+    ax.set_ylabel("hind legs  ξ_HT = ξ_HS")
+    ax.set_title(title or f"{meta['task']}: {meta['method']}  ({Path(str(meta['checkpoint'])).name})", fontsize=10)
+    fig.colorbar(im, ax=ax, label="fitness (mean undiscounted return)")
+    png = Path(out_dir) / "heatmap.png"
+    fig.savefig(png, dpi=120)
+    plt.close(fig)
+    return csv_path, png
+
+
+def run_heatmap(cfg: DictConfig, fitness: Callable | None = None, log: Callable[[str], None] = print) -> Path:
+    hm = cfg.heatmap
+    values = grid_values(hm.grid, hm.get("limits") or (0.6, 1.4))
+    finetune = bool(hm.finetune)
+    method = "ours" if finetune else "online_pcodp"
+    checkpoint = resolve_checkpoint(cfg, method)
+    space = SearchSpace(float(values[0]), float(values[-1]))
+    meta = {"task": task_name(cfg), "bounds": space.bounds, "method": "finetuned" if finetune else "generalist",
+            "xi_names": list(space.names), "grid": len(values), "checkpoint": checkpoint}
+    out_dir = Path(str(cfg.get("out_dir") or f"runs/heatmap/{meta['task']}-{meta['method']}")).expanduser().resolve()
+    if fitness is None:
+        fcfg = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
+        with open_dict(fcfg):  # evaluate_candidate reads its per-half overrides from codesign.{finetune,evaluate}
+            fcfg.codesign = {"finetune": hm.get("finetune_overrides") or {}, "evaluate": {}}
+        fitness = ParkourFitness(fcfg, method, checkpoint, mode=str(hm.get("candidate_mode", "inprocess")),
+                                 timeout_s=hm.get("candidate_timeout_s"))
+    n_cells = len(values) ** 2
+    workers = int(hm.get("workers", 1))
+    with TrialRecord(out_dir, meta, resume=bool(cfg.get("resume", True)), identity_keys=IDENTITY) as record:
+        log(f"[heatmap] {n_cells} cells, task={meta['task']} policy={checkpoint} "
+            f"({'fine-tuned per cell' if finetune else 'as is'}) -> {out_dir}")
+        GridLoop(record, space, fitness, LoopSettings(n_trials=n_cells, n_init=n_cells, q=workers, workers=workers),
+                 values=values, log=log).run()
+    csv_path, png = write_outputs(out_dir, hm.get("title"))
+    log(f"[heatmap] {csv_path}\n[heatmap] {png}")
+    return out_dir
+
+
+@hydra.main(version_base=None, config_path="../conf", config_name="heatmap")
+def main(cfg: DictConfig) -> None:
+    try:
+        run_heatmap(cfg)
+    except CodesignError as e:
+        print(f"codesign.heatmap: error: {e}", file=sys.stderr)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()

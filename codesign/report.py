@@ -1,0 +1,216 @@
+"""``python -m codesign.report RUN_DIR``: report.md + PNG plots from a co-design record (read-only on the record).
+
+Plots: ``best_so_far.png`` (best fitness after each trial, every trial's fitness, failures marked) and
+``xi_pairs.png`` (fitness against each of the six pairs of ξ coordinates; with enough trials the GP posterior mean on
+the 2-D slice through the best ξ is drawn underneath, so one sees what the model believes, not only where it looked).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import itertools
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from codesign.record import finished_trials, load_run, pending_trials
+from codesign.space import CodesignError, SearchSpace
+
+
+def _num(v, fmt=".4g") -> str:
+    return "—" if v is None else format(float(v), fmt)
+
+
+def summarize(meta: dict, events: list[dict]) -> dict:
+    fin = finished_trials(events)
+    done = [t for t in fin if t["status"] == "done"]
+    failed = [t for t in fin if t["status"] == "failed"]
+    finals = [e for e in events if e.get("type") == "trial"]  # every attempt's timings count, retries too
+    first_pending = {}
+    for e in events:
+        if e.get("type") == "pending" and e.get("attempt", 0) == 0:
+            first_pending.setdefault(e["trial"], e)
+    times = {
+        "finetune_s": sum(float(e.get("finetune_s") or 0.0) for e in finals),
+        "evaluate_s": sum(float(e.get("evaluate_s") or 0.0) for e in finals),
+        "bo_s": sum(float(e.get("bo_s") or 0.0) for e in first_pending.values()),
+        "trial_wall_s": sum(float(e.get("wall_s") or 0.0) for e in finals),
+    }
+    try:
+        ts = [_dt.datetime.fromisoformat(e.get("time") or e.get("created")) for e in [meta, *events]
+              if e.get("time") or e.get("created")]
+        times["elapsed_s"] = (max(ts) - min(ts)).total_seconds() if ts else 0.0
+    except (TypeError, ValueError):
+        times["elapsed_s"] = None
+    ranked = sorted(done, key=lambda t: -t["fitness"])
+    return {"meta": meta, "finished": fin, "done": done, "failed": failed, "pending": pending_trials(events),
+            "ranked": ranked, "best": ranked[0] if ranked else None, "times": times}
+
+
+def _hms(s) -> str:
+    if s is None:
+        return "—"
+    s = float(s)
+    h, rem = divmod(s, 3600)
+    m, sec = divmod(rem, 60)
+    return f"{int(h)} h {int(m)} min {sec:.0f} s" if h else (f"{int(m)} min {sec:.1f} s" if m else f"{sec:.1f} s")
+
+
+def plot_best_so_far(summary: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    fin = summary["finished"]
+    ids = [t["trial"] for t in fin if t["status"] == "done"]
+    ys = [t["fitness"] for t in fin if t["status"] == "done"]
+    if ids:
+        order = np.argsort(ids)
+        ids_s, ys_s = np.asarray(ids)[order], np.asarray(ys)[order]
+        ax.step(ids_s, np.maximum.accumulate(ys_s), where="post", color="C0", lw=2, label="best so far")
+        sob = [t for t in fin if t["status"] == "done" and t["source"] == "sobol"]
+        bo_ = [t for t in fin if t["status"] == "done" and t["source"] != "sobol"]
+        for group, style, lab in ((sob, dict(marker="s", color="C2"), "Sobol"), (bo_, dict(marker="o", color="C1"), "qLogNEI")):
+            if group:
+                ax.errorbar([t["trial"] for t in group], [t["fitness"] for t in group],
+                            yerr=[t.get("stderr") or 0.0 for t in group], ls="none", ms=5, label=lab, **style)
+    failed = [t["trial"] for t in summary["failed"]]
+    if failed:
+        y0 = min(ys) if ys else 0.0
+        ax.plot(failed, [y0] * len(failed), "rx", ms=8, label="failed")
+    ax.set_xlabel("trial")
+    ax.set_ylabel("fitness (mean undiscounted return)")
+    ax.set_title(f"{summary['meta'].get('task')} — {summary['meta'].get('method')}")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_xi_pairs(summary: dict, path: Path, bo_cfg: dict | None = None) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    meta = summary["meta"]
+    space = SearchSpace(*meta["bounds"], names=tuple(meta["xi_names"]))
+    done = summary["done"]
+    X = np.array([t["xi"] for t in done]).reshape(-1, space.dim)
+    y = np.array([t["fitness"] for t in done])
+    se = [t.get("stderr") for t in done]
+    stderr = None if any(s is None for s in se) else np.array(se, dtype=float)
+    pairs = list(itertools.combinations(range(space.dim), 2))
+    fig, axes = plt.subplots(2, 3, figsize=(13, 8), layout="constrained")
+    vmin, vmax = (float(y.min()), float(y.max())) if len(y) else (0.0, 1.0)
+    best = np.asarray(summary["best"]["xi"]) if summary["best"] else None
+    grid = np.linspace(0.0, 1.0, 40)
+    sc = None
+    for ax, (i, j) in zip(axes.ravel(), pairs):
+        if len(y) >= 3 and best is not None:  # GP mean on the (i, j) slice through the best ξ
+            try:
+                from codesign.bo import posterior_mean
+
+                gi, gj = np.meshgrid(grid, grid)
+                u = np.tile(space.to_unit(best), (gi.size, 1))
+                u[:, i], u[:, j] = gi.ravel(), gj.ravel()
+                mean, _ = posterior_mean(space.to_unit(X), y, stderr, u, bo_cfg or {})
+                ax.contourf(space.from_unit(gi), space.from_unit(gj), mean.reshape(gi.shape), levels=15,
+                            cmap="viridis", alpha=0.35, vmin=vmin, vmax=vmax)
+            except Exception as e:  # the plot of the data must not depend on the GP fitting
+                ax.text(0.02, 0.02, f"GP slice unavailable: {type(e).__name__}", transform=ax.transAxes, fontsize=7)
+        if len(y):
+            sc = ax.scatter(X[:, i], X[:, j], c=y, cmap="viridis", vmin=vmin, vmax=vmax, edgecolors="k", s=45)
+        for t in summary["failed"]:
+            ax.plot(t["xi"][i], t["xi"][j], "rx", ms=8)
+        if best is not None:
+            ax.plot(best[i], best[j], marker="*", color="red", ms=16, mec="k")
+        ax.set_xlim(space.lo, space.hi)
+        ax.set_ylim(space.lo, space.hi)
+        ax.set_xlabel(f"ξ {space.names[i]}")
+        ax.set_ylabel(f"ξ {space.names[j]}")
+    if sc is not None:
+        fig.colorbar(sc, ax=axes.ravel().tolist(), label="fitness")
+    fig.suptitle(f"fitness over ξ pairs ({meta.get('task')}, {meta.get('method')}); ★ best, × failed; "
+                 "shading: GP mean on the slice through ★")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def render_markdown(summary: dict) -> str:
+    meta, best, t = summary["meta"], summary["best"], summary["times"]
+    names = meta["xi_names"]
+    lines = [f"# Co-design report: {meta.get('task')}", "",
+             f"- task: **{meta.get('task')}**", f"- method: **{meta.get('method')}**",
+             f"- search space: ξ ∈ [{meta['bounds'][0]:g}, {meta['bounds'][1]:g}]⁴ ({', '.join(names)})",
+             f"- pretrained checkpoint: `{meta.get('checkpoint')}`",
+             f"- trials: {len(summary['finished'])} finished ({len(summary['done'])} done, "
+             f"{len(summary['failed'])} failed), {len(summary['pending'])} in flight / interrupted", ""]
+    lines += ["## Best morphology", ""]
+    if best:
+        se = f" ± {best['stderr']:.3g}" if best.get("stderr") is not None else ""
+        lines += [f"Trial {best['trial']} ({best['source']}): fitness **{best['fitness']:.4g}{se}**", "",
+                  "| " + " | ".join(names) + " |", "|" + "---|" * len(names),
+                  "| " + " | ".join(f"{v:.3f}" for v in best["xi"]) + " |", "",
+                  f"Policy: `{best.get('checkpoint')}`", ""]
+    else:
+        lines += ["No successful trial yet.", ""]
+    lines += ["## Top 5 trials", "", "| rank | trial | source | " + " | ".join(names) +
+              " | fitness | stderr | iterations | fine-tune | evaluate |", "|" + "---|" * (len(names) + 8)]
+    for r, tr in enumerate(summary["ranked"][:5], 1):
+        lines.append(f"| {r} | {tr['trial']} | {tr['source']} | " + " | ".join(f"{v:.3f}" for v in tr["xi"]) +
+                     f" | {tr['fitness']:.4g} | {_num(tr.get('stderr'), '.3g')} | {tr.get('iterations') or 0} | "
+                     f"{_hms(tr.get('finetune_s'))} | {_hms(tr.get('evaluate_s'))} |")
+    total = t["finetune_s"] + t["evaluate_s"] + t["bo_s"]
+    lines += ["", "## Wall time", "", "| part | time | share |", "|---|---|---|"]
+    for key, label in (("finetune_s", "fine-tune"), ("evaluate_s", "evaluate"), ("bo_s", "BO (GP fit + qLogNEI)")):
+        share = f"{100 * t[key] / total:.1f} %" if total > 0 else "—"
+        lines.append(f"| {label} | {_hms(t[key])} | {share} |")
+    lines += [f"| sum | {_hms(total)} | |", f"| elapsed, first to last record line | {_hms(t['elapsed_s'])} | |", ""]
+    if summary["failed"]:
+        lines += ["## Failed trials", ""]
+        for tr in summary["failed"]:
+            err = (tr.get("error") or "").splitlines()[0] if tr.get("error") else "?"
+            lines.append(f"- trial {tr['trial']} ξ=[{', '.join(f'{v:.3f}' for v in tr['xi'])}]: {err}")
+        lines.append("")
+    if summary["pending"]:
+        lines += ["## Interrupted (will restart on resume)", ""]
+        lines += [f"- trial {p['trial']} ξ=[{', '.join(f'{v:.3f}' for v in p['xi'])}]" for p in summary["pending"]]
+        lines.append("")
+    lines += ["## Plots", "", "![best so far](best_so_far.png)", "", "![fitness over ξ pairs](xi_pairs.png)", ""]
+    return "\n".join(lines)
+
+
+def write_report(run_dir: Path, bo_cfg: dict | None = None) -> Path:
+    run_dir = Path(run_dir)
+    meta, events = load_run(run_dir)
+    summary = summarize(meta, events)
+    plot_best_so_far(summary, run_dir / "best_so_far.png")
+    plot_xi_pairs(summary, run_dir / "xi_pairs.png", bo_cfg)
+    out = run_dir / "report.md"
+    tmp = out.with_suffix(".md.tmp")
+    tmp.write_text(render_markdown(summary))
+    tmp.replace(out)
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("run_dir", type=Path)
+    args = ap.parse_args(argv)
+    try:
+        out = write_report(args.run_dir)
+    except CodesignError as e:
+        print(f"codesign.report: error: {e}", file=sys.stderr)
+        return 2
+    print(out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,117 @@
+"""``python -m codesign.run [overrides]``: BO over ξ with an embedded fine-tune per candidate (paper Sec. II-D).
+
+Runs ``codesign.n_trials`` trials into ``run_dir`` (default ``runs/codesign/<task>-<method>``). Running it again on a
+run dir that holds a record resumes it: the GP is refit from ``trials.jsonl``, finished trials are never re-run and the
+ones that were in flight restart. A record of another task / method / search space there is refused. The report
+(``report.md`` + plots) is written at the end; ``python -m codesign.report RUN_DIR`` rebuilds it any time.
+
+Examples::
+
+    python -m codesign.run checkpoint=checkpoints/pretrain.pt task=long_jump
+    python -m codesign.run checkpoint=... codesign.method=online_pcodp codesign.q=2
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Callable
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+from codesign.fitness import METHODS, ParkourFitness
+from codesign.loop import CodesignLoop, LoopSettings
+from codesign.record import TrialRecord
+from codesign.space import CodesignError, SearchSpace
+
+
+def task_name(cfg: DictConfig) -> str:
+    task = cfg.get("task") or {}
+    name = task.get("name") if hasattr(task, "get") else None
+    if not name:
+        raise CodesignError("config has no task.name; compose a task group (task=long_jump|high_jump|parkour)")
+    return str(name)
+
+
+def resolve_checkpoint(cfg: DictConfig, method: str) -> str | None:
+    ckpt = cfg.get("checkpoint")
+    if method == "scratch":
+        return None
+    if not ckpt:
+        raise CodesignError(f"codesign.method={method} needs checkpoint=PATH to the pretrained generalist")
+    path = Path(str(ckpt)).expanduser()
+    if not path.is_file():
+        raise CodesignError(f"checkpoint {path} does not exist")
+    try:  # an unreadable checkpoint would fail every trial: say so once, up front
+        from parkour.jobs import JobError, read_checkpoint
+    except ImportError:
+        return str(path.resolve())
+    try:
+        read_checkpoint(path)
+    except JobError as e:
+        raise CodesignError(str(e)) from None
+    return str(path.resolve())
+
+
+def prepare(cfg: DictConfig):
+    """Validate everything that can be checked before the run dir is touched.
+    Returns (space, meta, settings, checkpoint)."""
+    cd = cfg.codesign
+    method = str(cd.method)
+    if method not in METHODS:
+        raise CodesignError(f"codesign.method must be one of {list(METHODS)}, got {method!r}")
+    space = SearchSpace.from_bounds(cfg.morphology.bounds, limits=cd.get("limits") or (0.6, 1.4))
+    settings = LoopSettings(n_trials=int(cd.n_trials), n_init=int(cd.n_init), q=int(cd.q),
+                            workers=int(cd.get("workers", 1)), seed=int(cfg.get("seed", 0))).check()
+    checkpoint = resolve_checkpoint(cfg, method)
+    meta = {"task": task_name(cfg), "bounds": space.bounds, "method": method, "xi_names": list(space.names),
+            "checkpoint": checkpoint, "seed": settings.seed, "n_init": settings.n_init, "q": settings.q}
+    return space, meta, settings, checkpoint
+
+
+def _save_config(cfg: DictConfig, run_dir: Path) -> None:
+    """config.yaml for the first session, config.resume-K.yaml for later ones: earlier snapshots are never replaced."""
+    path = run_dir / "config.yaml"
+    k = 1
+    while path.exists():
+        path = run_dir / f"config.resume-{k}.yaml"
+        k += 1
+    OmegaConf.save(cfg, path)
+
+
+def run_codesign(cfg: DictConfig, fitness: Callable | None = None, log: Callable[[str], None] = print) -> Path:
+    """The whole job; ``fitness`` overrides the real fine-tune+evaluate (tests, demos with a synthetic objective)."""
+    space, meta, settings, checkpoint = prepare(cfg)
+    cd = cfg.codesign
+    run_dir = Path(str(cfg.run_dir)).expanduser().resolve()
+    if fitness is None:
+        fitness = ParkourFitness(cfg, meta["method"], checkpoint, mode=str(cd.get("candidate_mode", "inprocess")),
+                                 timeout_s=cd.get("candidate_timeout_s"))
+    with TrialRecord(run_dir, meta, resume=bool(cfg.get("resume", True))) as record:
+        if record.meta.get("checkpoint") != meta["checkpoint"]:
+            log(f"[codesign] WARNING: the record's trials used checkpoint {record.meta.get('checkpoint')}, "
+                f"this session uses {meta['checkpoint']}")
+        _save_config(cfg, run_dir)
+        log(f"[codesign] task={meta['task']} method={meta['method']} bounds={meta['bounds']} run_dir={run_dir}")
+        bo_cfg = OmegaConf.to_container(cd.bo, resolve=True) if cd.get("bo") else {}
+        CodesignLoop(record, space, fitness, settings, bo_cfg, log=log).run()
+    if cd.get("report", True):
+        from codesign.report import write_report
+
+        report = write_report(run_dir, bo_cfg=bo_cfg)
+        log(f"[codesign] report: {report}")
+    return run_dir
+
+
+@hydra.main(version_base=None, config_path="../conf", config_name="codesign")
+def main(cfg: DictConfig) -> None:
+    try:
+        run_codesign(cfg)
+    except CodesignError as e:
+        print(f"codesign: error: {e}", file=sys.stderr)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,36 @@
+# Shared PPO learner: Extreme Parkour's hyper-parameters (legged_robot_config.py `algorithm`, `policy`).
+# Not selected directly; dreg/normal/areg/ppg include it.  Every key except name/actor/critic/description is
+# passed to the rsl-rl algorithm class (`class_name`) as a constructor argument.
+name: ???
+class_name: parkour.algorithms:GammaRegPPO
+gamma: 0.99            # nominal discount: the objective, logged
+gamma_reg: ${.gamma}   # discount used for GAE, TD(lambda) targets and the time-out bootstrap
+reward_scaling: false  # multiply learner rewards by gamma_reg/gamma (Appendix B's equivalence)
+lam: 0.95
+learning_rate: 2.0e-4
+schedule: adaptive
+desired_kl: 0.01
+clip_param: 0.2
+entropy_coef: 0.01
+value_loss_coef: 1.0
+use_clipped_value_loss: true
+num_learning_epochs: 5
+num_mini_batches: 4
+max_grad_norm: 1.0
+optimizer: adam
+actor:
+  class_name: MLPModel
+  hidden_dims: [512, 256, 128]
+  activation: elu
+  # Running mean/std of the inputs: the privileged block (mass in kg, xi, friction) has very different scales from
+  # the proprioception; the normalizer is a buffer of the model, so it is saved, fine-tuned and exported with it.
+  obs_normalization: true
+  distribution_cfg:
+    class_name: GaussianDistribution
+    init_std: 1.0
+    std_type: scalar
+critic:
+  class_name: MLPModel
+  hidden_dims: [512, 256, 128]
+  activation: elu
+  obs_normalization: true

@@ -1,0 +1,32 @@
+# python -m codesign.run checkpoint=PATH task=long_jump: morphology BO with a fine-tune per candidate (paper Sec. II-D).
+# Composes the same groups as finetune.yaml (each candidate *is* a fine-tune job) plus the codesign group.
+# Run again with the same run_dir to resume; python -m codesign.report RUN_DIR rebuilds the report.
+defaults:
+  - morphology: default       # morphology.bounds = the search space ξ ∈ bounds⁴
+  - sim: default
+  - env: default
+  - task: long_jump           # long_jump | high_jump (paper Tab. III); the report names it
+  - dr: spatial               # as finetune.yaml: physical DR stays, the candidate's fixed ξ overrides ξ sampling
+  - algo: dreg                # must match the pretrained checkpoint's network layout
+  - runner: default
+  - codesign: default
+  - _self_
+  - experiment: null          # after _self_ so experiment=smoke can shrink the 400 fine-tune iterations below
+  - override hydra/job_logging: stdout   # no <job>.log file: Hydra must not write into a run dir before validation
+
+job: codesign
+device: cpu
+seed: 1
+checkpoint: null              # the pretrained generalist (model_<it>.pt); required unless codesign.method=scratch
+resume: true                  # a run_dir that already holds a record is continued (false: refuse it)
+run_dir: runs/codesign/${task.name}-${codesign.method}
+
+runner:
+  max_iterations: 400         # fine-tune iterations per candidate (paper: 400)
+
+hydra:
+  run:
+    dir: .                    # the job owns run_dir (created only once the inputs are valid)
+  output_subdir: null         # the job saves config.yaml / config.resume-K.yaml itself, never replacing one
+  job:
+    chdir: false

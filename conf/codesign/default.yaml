@@ -1,0 +1,23 @@
+# Co-design loop settings (codesign/): BoTorch SingleTaskGP + qLogNoisyExpectedImprovement on the unit cube.
+method: ours                  # ours: fine-tune then evaluate | online_pcodp: evaluate the generalist as is
+                              # | scratch: standard training from scratch per candidate (costly)
+n_trials: 30                  # total trials, Sobol ones included (paper: 30 candidates)
+n_init: 5                     # scrambled Sobol initial design (seed = top-level seed)
+q: 1                          # candidates per BO round; q > 1 proposes a batch evaluated side by side
+workers: 1                    # candidates of a batch run concurrently (needs candidate_mode=subprocess)
+candidate_mode: inprocess     # inprocess | subprocess (a crash, OOM or hang then only fails that trial)
+candidate_timeout_s: null     # subprocess only: kill a candidate after this long (failed trial)
+limits: [0.6, 1.4]            # morphology.bounds must lie inside the generalist's pre-training range
+report: true                  # write report.md + plots at the end
+bo:
+  noise: observed             # observed: GP noise = evaluation stderr² (FixedNoise) | inferred: learned, homoscedastic
+  min_noise_rel: 1.0e-3       # floor on the observed noise std, relative to std(fitness)
+  num_restarts: 10            # optimize_acqf multi-start L-BFGS-B
+  raw_samples: 256            # Sobol raw samples to pick the restarts
+  mc_samples: 256             # qLogNEI quasi-MC posterior samples
+  sequential: true            # q > 1: greedy sequential batch (incremental qLogNEI) instead of joint
+# Merged over the composed config for the two halves of a candidate (e.g. evaluation with more robots).
+finetune: {}
+evaluate:
+  env:
+    num_envs: 256             # N robots in the fitness (paper eq. 2), as evaluate.yaml

@@ -1,0 +1,20 @@
+# make demo (codesign/demo.py): a tiny end-to-end co-design on 2 CPU cores with the real stack, a few minutes.
+# Composed as codesign=demo experiment=smoke: few robots, small networks, short episodes.
+defaults:
+  - default
+n_trials: 6                   # 3 Sobol + 3 qLogNEI trials
+n_init: 3
+q: 1
+bo:
+  num_restarts: 4
+  raw_samples: 64
+  mc_samples: 64
+evaluate:
+  env:
+    num_envs: 8               # robots in each fitness evaluation
+demo:
+  out_root: runs/demo         # each demo run gets <out_root>/<timestamp>/{pretrain,codesign}
+  finetune_iterations: 5      # per candidate (paper: 400)
+  num_envs: 4                 # robots per fine-tune
+  # Short smoke pretrain (skipped when checkpoints/ ships a *.pt): the generalist every candidate starts from.
+  pretrain_overrides: [experiment=smoke, runner.max_iterations=10]

@@ -1,0 +1,78 @@
+# Parkour environment (envs/parkour_env.py). Figures follow Extreme Parkour (EP, Cheng et al. 2023) unless noted.
+num_envs: 4096
+episode_length_s: 20.0          # 1000 policy steps at 50 Hz
+action_scale: 0.25              # joint target = q_default + 0.25 a
+clip_actions: 4.8               # EP clips a at 1.2 / action_scale
+spawn:
+  height_margin: 0.03           # spawn the trunk this far above its analytic standing height (per ξ)
+  yaw_range: 0.0                # initial yaw ~ U(-r, r) [rad]
+terrain:
+  num_rows: 10                  # difficulty levels, d = i / (rows - 1)
+  num_cols: 20                  # type columns (types from task.terrain.proportions)
+  tile_length: 18.0             # m along +x (running direction)
+  tile_width: 4.0               # m along y
+  resolution: 0.05              # m horizontal
+  vertical_resolution: 0.005    # m, roughness quantisation
+  border: 5.0                   # flat border around the grid [m]
+  start_platform: 2.5           # flat run-up at the start of every tile [m]
+  end_margin: 1.0               # flat run-out at the end of every tile [m]
+  spawn_x: 1.0                  # spawn this far into the tile [m]
+  num_obstacles: 6              # per tile -> 8 waypoints (start, 6 obstacles, end)
+  lateral_offset: 0.4           # waypoint y offset ~ U(-0.4, 0.4) [m] (EP gap offsets)
+  roughness: [0.01, 0.02]       # per-tile uniform noise amplitude [m] ("light": EP uses [0.02, 0.06])
+  edge_threshold: 0.1           # a height jump > 0.1 m between neighbouring cells is an edge
+  edge_width: 0.05              # clearance mask: cells within 5 cm of an edge
+  seed: 0
+scan:                           # EP measured points, relative to the base, yaw-rotated
+  x: [-0.45, 1.2, 12]
+  y: [-0.75, 0.75, 11]
+  offset: 0.3                   # value = clip(z_base - offset - h, -clip, clip)
+  clip: 1.0
+goals:
+  reach_threshold: 0.2          # waypoint reached within 0.2 m (base xy)
+commands:
+  v_cmd: [0.3, 0.8]             # m/s, one per episode (task may override)
+curriculum:
+  enabled: true
+  max_init_level: 5             # initial level ~ U{0..5}
+  promote: 0.8                  # up if distance > 0.8 v_cmd T (or every goal reached)
+  demote: 0.4                   # down if distance < 0.4 v_cmd T
+  top: saturate                 # beyond the top level: saturate | random (EP)
+termination:
+  max_roll: 1.5
+  max_pitch: 1.5
+  min_base_z: -0.25             # world z (terrain floor is 0): fell into a pit (EP)
+  min_height_above_terrain: 0.0 # base below the terrain surface under it
+observations:
+  history_len: 10
+  zero_yaw_in_history: true     # EP masks the yaw entries of the proprio history
+  contact_threshold: 1.0        # N, foot contact if |F| > threshold
+  scales:
+    ang_vel: 0.25
+    dof_vel: 0.05
+    lin_vel: 2.0
+    added_mass: 1.0
+    com: 1.0
+    xi: 1.0                     # privileged ξ enters as (ξ - 1) * scale
+    friction: 1.0
+    motor_strength: 1.0         # as (m - 1) * scale
+rewards:
+  only_positive: true           # EP clips the summed step reward at 0
+  clearance_above_level: 3      # EP: the feet-edge term is active only on terrain levels > 3
+  stumble_ratio: 4.0            # EP feet_stumble: |F_xy| > 4 |F_z|
+  collision_threshold: 0.1      # N (needs body contact forces from the sim)
+  scales:                       # paper's Appendix table (= EP); multiplied by dt = 0.02
+    goal_tracking: 1.5
+    clearance: -1.0
+    yaw_tracking: 0.5
+    lin_vel_z: -1.0
+    ang_vel_xy: -0.05
+    action_rate: -0.1
+    hip_position: -0.5
+    joint_acceleration: -2.5e-7
+    joint_cosmetic: -0.04
+    torque_change: -1.0e-7
+    torque_penalty: -1.0e-5
+    orientation: -1.0
+    collision: 0.0              # EP -10, not in the paper's table
+    feet_stumble: 0.0           # EP -1, not in the paper's table

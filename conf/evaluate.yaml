@@ -1,0 +1,29 @@
+# python -m parkour.evaluate checkpoint=PATH morphology.xi=[a,b,c,d]: the paper's fitness f (eq. 4): N robots of
+# one ξ run one full episode each with the deterministic (mean) action; mean undiscounted return and its stderr.
+defaults:
+  - morphology: default
+  - sim: default
+  - env: default
+  - task: parkour
+  - dr: spatial               # physical DR per robot as in training; a fixed morphology.xi fixes ξ
+  - algo: dreg                # must match the checkpoint's network layout
+  - runner: default
+  - _self_
+  - experiment: null          # after _self_: experiment=smoke overrides this file too
+
+job: evaluate
+device: cpu
+seed: 1
+checkpoint: ???
+resume: false
+
+env:
+  num_envs: 256               # N robots (EP's evaluation uses 256)
+
+evaluate:
+  out_json: null              # default: <run dir>/eval.json
+  max_steps: null             # cap on policy steps (null: the episode length + 1)
+
+hydra:
+  run:
+    dir: runs/evaluate/${now:%Y-%m-%d_%H-%M-%S}

@@ -1,0 +1,42 @@
+# python -m codesign.heatmap checkpoint=PATH [heatmap.finetune=true]: the paper's Fig. 6, one policy's fitness on
+# 81 morphologies, ξ = [v_F, v_F, v_H, v_H] on a 9 x 9 grid. Rerun with the same out_dir to resume.
+defaults:
+  - morphology: default
+  - sim: default
+  - env: default
+  - task: long_jump
+  - dr: spatial               # as evaluate.yaml: physical DR per robot, the cell's fixed ξ overrides ξ sampling
+  - algo: dreg                # must match the checkpoint's network layout
+  - runner: default
+  - _self_
+  - experiment: null          # after _self_ so experiment=smoke can shrink everything below
+  - override hydra/job_logging: stdout
+
+job: heatmap
+device: cpu
+seed: 1
+checkpoint: null              # the policy to map (required): the generalist, or the starting point of per-cell fine-tunes
+resume: true                  # an out_dir holding this heatmap's record is continued (false: refuse it)
+out_dir: null                 # default runs/heatmap/<task>-<generalist|finetuned>
+
+env:
+  num_envs: 256               # robots per cell evaluation (as evaluate.yaml)
+runner:
+  max_iterations: 400         # per-cell fine-tune iterations when heatmap.finetune=true
+
+heatmap:
+  grid: [0.6, 1.4, 9]         # linspace(lo, hi, n) for both axes (paper: 0.6 ... 1.4, 81 cells)
+  limits: [0.6, 1.4]          # the grid must lie inside the generalist's pre-training range
+  finetune: false             # true: fine-tune the policy on each cell's ξ before evaluating it (Fig. 6(d))
+  finetune_overrides: {}      # merged over this config for the per-cell fine-tunes only (e.g. {env: {num_envs: 4096}})
+  candidate_mode: inprocess   # inprocess | subprocess (a crash then only fails that cell)
+  candidate_timeout_s: null
+  workers: 1                  # cells evaluated concurrently (subprocess mode)
+  title: null                 # plot title (default: task, mode, checkpoint name)
+
+hydra:
+  run:
+    dir: .
+  output_subdir: null
+  job:
+    chdir: false

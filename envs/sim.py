@@ -1,0 +1,309 @@
+"""QuadrupedSim: N quadrupeds with per-world leg morphology ξ in one Newton 1.8 simulation under SolverMuJoCo.
+
+One robot per world (separate MuJoCo-Warp worlds, identical topology, per-world parameters), one shared static terrain
+(ground plane or heightfield, world -1). The model is built once from the nominal template and each world's legs are
+written into it (envs/sim_build.py); ``set_morphology`` rewrites them in place and lets the solver recompute its
+derived constants (``notify_model_changed`` runs MuJoCo-Warp's set_const_fixed / set_const_0 for inertial changes).
+
+A policy step is ``substeps`` solver steps of ``dt``; before each, a Warp kernel computes the explicit PD torque
+tau = clip(motor_strength * pd_scale * (Kp (q* - q) - Kd qd), ±effort) into ``control.joint_f``. The whole policy
+step (PD, solver, contact sensor, readout) is captured once in a Warp graph (CUDA graph on GPU, Warp's CPU graph on
+CPU) and replayed; all tensors below are zero-copy torch views of Warp arrays, valid after ``step``/``reset``.
+"""
+
+from __future__ import annotations
+
+import logging
+import warnings
+
+import numpy as np
+import torch
+import warp as wp
+from omegaconf import DictConfig, OmegaConf
+
+import newton
+from newton.sensors import SensorContact
+
+from envs import morphology as morph
+from envs.sim_build import MORPH_FLAGS, build_model, mujoco_per_world, write_morphology, yaw_quat_xyzw
+from envs.sim_kernels import pd_torque, read_state
+
+log = logging.getLogger(__name__)
+# Newton 1.8 declares mujoco ~=3.17 but runs with the pinned mujoco 4.0.1 / mujoco-warp 4.0.0 (newton-1.8 note)
+warnings.filterwarnings("ignore", message="MuJoCo dependency version mismatch", category=newton.NewtonWarning)
+
+
+class QuadrupedSim:
+    """N separate worlds, one robot each (topology shared, per-world morphology), one shared static terrain."""
+
+    num_dof = 12
+    BODY_CONTACT_NAMES = ("trunk",) + tuple(f"{leg}_{part}" for leg in morph.LEGS for part in ("thigh", "calf"))
+
+    def __init__(self, xi, *, cfg, device: str = "cpu", heights=None, resolution: float = 0.05,
+                 origin_xy=(0.0, 0.0), spawn_pos=None, eta=None):
+        self.cfg = cfg if isinstance(cfg, DictConfig) else OmegaConf.create(dict(cfg))
+        c = self.cfg
+        xi = morph.validate_xi_batch(xi, morph.PHYSICAL_LIMITS)
+        self.num_envs = n = len(xi)
+        self.dt, self.substeps = float(c.dt), int(c.substeps)
+        self.policy_dt = self.dt * self.substeps
+        self.kp, self.kd = float(c.kp), float(c.kd)
+        self.eta = dict(eta) if eta is not None else None  # PD correction coefficients {a, b, c, d} of paper eq. (1)
+        self.wp_device = wp.get_device(device)
+        self.device = torch.device(wp.device_to_torch(self.wp_device))
+        tpl = morph.template()
+
+        with wp.ScopedDevice(self.wp_device):
+            self.model, self.layout = build_model(c, n, self.wp_device, heights, resolution, origin_xy)
+            lay = self.layout
+            write_morphology(self.model, lay, xi, np.arange(n))
+            self._trunk_mass = float(self.model.body_mass.numpy()[lay.trunk])
+            self.solver = newton.solvers.SolverMuJoCo(
+                self.model, solver=str(c.solver), integrator=str(c.integrator), cone=str(c.cone),
+                iterations=int(c.iterations), ls_iterations=int(c.ls_iterations),
+                nconmax=int(c.nconmax), njmax=int(c.njmax), use_mujoco_contacts=True)
+            self.state_0, self.state_1 = self.model.state(), self.model.state()
+            self.control = self.model.control()
+            # Contacts buffer (storage only) into which SolverMuJoCo exports its native contacts + forces.
+            self.contacts = newton.CollisionPipeline(
+                self.model, rigid_contact_max=self.solver.get_max_contact_count()).contacts()
+            self.sensor = SensorContact(self.model, sensing_shapes=self._per_world_shapes(lay.foot_collider),
+                                        request_contact_attributes=False)
+            # trunk / thigh / calf boxes (feet excluded): EP's collision penalty; optional, one more small kernel
+            self.body_sensor = SensorContact(self.model, sensing_shapes=self._per_world_shapes(lay.body_colliders),
+                                             request_contact_attributes=False) if bool(c.body_contact_sensor) else None
+            self.observables = self.solver.observables(kinds=self.sensor.solver_observable_kinds,
+                                                       contacts=self.contacts)
+            self._alloc(n, tpl)
+            self.xi = torch.as_tensor(xi, dtype=torch.float32, device=self.device)
+            self._set_pd_scale(xi, torch.arange(n, device=self.device))
+            if spawn_pos is None:
+                spawn_pos = np.zeros((n, 3))
+                spawn_pos[:, 2] = [morph.nominal_standing_height(x)[0] + float(c.spawn_clearance) for x in xi]
+            ids = torch.arange(n, device=self.device)
+            self.reset(ids, torch.as_tensor(spawn_pos, dtype=torch.float32, device=self.device),
+                       torch.zeros(n, device=self.device),
+                       self.default_joint_pos.expand(n, -1))
+            self._graph = None
+            if bool(c.graph):
+                self._capture()
+
+    def _per_world_shapes(self, local_shapes) -> list:
+        """Global shape indices [world][k] of world 0's shapes ``local_shapes`` (world-major order)."""
+        lay = self.layout
+        return (lay.shape_start + np.arange(self.num_envs)[:, None] * lay.shapes_per_world
+                + (np.asarray(local_shapes) - lay.shape_start)[None, :]).reshape(-1).tolist()
+
+    # ------------------------------------------------------------------------------------------------------------
+    def _alloc(self, n, tpl):
+        lay, d = self.layout, self.wp_device
+
+        def arr(*shape, fill=0.0):
+            return wp.full(shape, fill, dtype=float, device=d)
+
+        self._q_index = wp.array(lay.q_index, dtype=int, device=d)
+        self._qd_index = wp.array(lay.qd_index, dtype=int, device=d)
+        self._calf = wp.array(lay.calf, dtype=int, device=d)
+        self._foot_shape = wp.array(lay.foot_collider - lay.shape_start, dtype=int, device=d)
+        self._effort = wp.array(np.full(12, tpl.effort), dtype=float, device=d)
+        self._target, self._torque = arr(n, 12), arr(n, 12)
+        self._motor_strength, self._pd_scale = arr(n, 12, fill=1.0), arr(n, 12, fill=1.0)
+        self._base_pos, self._base_quat = arr(n, 3), arr(n, 4)
+        self._base_lin_vel, self._base_ang_vel = arr(n, 3), arr(n, 3)
+        self._joint_pos, self._joint_vel = arr(n, 12), arr(n, 12)
+        self._foot_pos = arr(n, 4, 3)
+        self._reset_mask = wp.zeros(n + 1, dtype=wp.bool, device=d)  # SolverMuJoCo.reset wants world_count + 1
+        t = wp.to_torch
+        self.joint_targets = t(self._target)  # what step() copies the caller's targets into
+        self.joint_targets[:] = torch.as_tensor(tpl.default_joint_pos, dtype=torch.float32, device=self.device)
+        self.torques = t(self._torque)
+        self.motor_strength, self.pd_scale = t(self._motor_strength), t(self._pd_scale)
+        self.base_pos, self.base_quat = t(self._base_pos), t(self._base_quat)
+        self.base_lin_vel, self.base_ang_vel = t(self._base_lin_vel), t(self._base_ang_vel)
+        self.joint_pos, self.joint_vel = t(self._joint_pos), t(self._joint_vel)
+        self.foot_pos = t(self._foot_pos)
+        self.foot_contact_force = t(self.sensor.total_force).view(n, 4, 3)
+        if self.body_sensor is not None:  # (N, 9, 3) world frame, rows BODY_CONTACT_NAMES
+            self.body_contact_force = t(self.body_sensor.total_force).view(n, len(lay.body_colliders), 3)
+        self._mask_t = t(self._reset_mask)
+        self._q_index_t = torch.as_tensor(lay.q_index, device=self.device)
+        self.default_joint_pos = torch.as_tensor(tpl.default_joint_pos, dtype=torch.float32, device=self.device)
+        self.friction = torch.full((n,), float(self.cfg.friction), device=self.device)
+        self.added_mass = torch.zeros(n, device=self.device)
+        self.com_offset = torch.zeros(n, 3, device=self.device)
+
+    def _jq(self):
+        return wp.to_torch(self.state_0.joint_q).view(self.num_envs, -1)
+
+    def _jqd(self):
+        return wp.to_torch(self.state_0.joint_qd).view(self.num_envs, -1)
+
+    # ------------------------------------------------------------------------------------------------------------
+    def _read(self):
+        lay = self.layout
+        wp.launch(read_state, dim=self.num_envs, device=self.wp_device, inputs=[
+            self.state_0.joint_q, self.state_0.joint_qd, self.state_0.body_q, self.model.shape_transform,
+            self._q_index, self._qd_index, lay.coords_per_world, lay.dofs_per_world, lay.bodies_per_world,
+            lay.shapes_per_world, lay.shape_start, self._calf, self._foot_shape],
+            outputs=[self._base_pos, self._base_quat, self._base_lin_vel, self._base_ang_vel, self._joint_pos,
+                     self._joint_vel, self._foot_pos])
+
+    def _physics(self):
+        """One policy step: substeps x (PD torque -> solver step); contact forces exported on the last substep."""
+        lay = self.layout
+        for s in range(self.substeps):
+            wp.launch(pd_torque, dim=(self.num_envs, 12), device=self.wp_device, inputs=[
+                self.state_0.joint_q, self.state_0.joint_qd, self._q_index, self._qd_index, lay.coords_per_world,
+                lay.dofs_per_world, self._target, self._motor_strength, self._pd_scale, self.kp, self.kd,
+                self._effort], outputs=[self.control.joint_f, self._torque])
+            last = s == self.substeps - 1
+            self.solver.step(self.state_0, self.state_1, self.control, self.contacts, self.dt,
+                             observables=self.observables if last else None)
+            self.state_0, self.state_1 = self.state_1, self.state_0
+        if self.substeps % 2:  # keep the newest state in the buffer the graph and the torch views were made from
+            self.state_1.assign(self.state_0)
+            self.state_0, self.state_1 = self.state_1, self.state_0
+        self.sensor.update(self.state_0, self.contacts, observables=self.observables)
+        if self.body_sensor is not None:
+            self.body_sensor.update(self.state_0, self.contacts, observables=self.observables)
+        self._read()
+
+    def _capture(self):
+        self._physics()  # warm-up: compiles kernels and allocates solver scratch outside the capture
+        try:
+            with wp.ScopedCapture(device=self.wp_device) as cap:
+                self._physics()
+            self._graph = cap.graph
+        except Exception as err:  # noqa: BLE001 - fall back to eager stepping, but say so
+            log.warning("Warp graph capture failed (%s: %s); stepping eagerly", type(err).__name__, err)
+            self._graph = None
+        # the warm-up and capture advanced the robots by up to two policy steps: restore the initial state
+        self.reset(torch.arange(self.num_envs, device=self.device), self._init_pos.clone(), self._init_yaw.clone(),
+                   self._init_q.clone())
+
+    # ------------------------------------------------------------------------------------------------------------
+    def step(self, joint_targets: torch.Tensor) -> None:
+        """Advance one policy step (``policy_dt``) holding ``joint_targets`` (N, 12) [rad] under PD.
+
+        No host synchronisation. On CUDA, torch work on its default stream and Warp's (blocking) stream are ordered
+        by the legacy default-stream semantics, so the copy below precedes the graph launch."""
+        self.joint_targets.copy_(joint_targets)
+        with wp.ScopedDevice(self.wp_device):
+            if self._graph is not None:
+                wp.capture_launch(self._graph)
+            else:
+                self._physics()
+
+    def reset(self, env_ids, base_pos, base_yaw, joint_pos) -> None:
+        """Place worlds ``env_ids`` (k,) at base_pos (k, 3) world, yaw (k,), joints (k, 12); zero velocities.
+        On device; other worlds are untouched."""
+        ids = torch.as_tensor(env_ids, device=self.device, dtype=torch.long)
+        base_pos = torch.as_tensor(base_pos, device=self.device, dtype=torch.float32)
+        base_yaw = torch.as_tensor(base_yaw, device=self.device, dtype=torch.float32)
+        joint_pos = torch.as_tensor(joint_pos, device=self.device, dtype=torch.float32)
+        if not hasattr(self, "_init_pos"):  # the initial placement, restored after graph capture
+            self._init_pos, self._init_yaw, self._init_q = base_pos.clone(), base_yaw.clone(), joint_pos.clone()
+        jq, jqd, lay = self._jq(), self._jqd(), self.layout
+        jq[ids, 0:3] = base_pos
+        jq[ids, 3:7] = yaw_quat_xyzw(base_yaw)
+        jq[ids[:, None], self._q_index_t[None, :]] = joint_pos
+        jqd[ids] = 0.0
+        self._mask_t.zero_()
+        self._mask_t[ids] = True
+        self.torques[ids] = 0.0
+        self.foot_contact_force[ids] = 0.0
+        if self.body_sensor is not None:
+            self.body_contact_force[ids] = 0.0
+        with wp.ScopedDevice(self.wp_device):
+            # clears MuJoCo's warm start and applied forces of these worlds only (state left as written above)
+            self.solver.reset(self.state_0, world_mask=self._reset_mask, flags=newton.StateFlags.NONE)
+            newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0,
+                           mask=self._reset_mask[: self.num_envs])
+            self._read()
+
+    # ------------------------------------------------------------------------------------------------------------
+    def _ids(self, env_ids):
+        if env_ids is None:
+            return torch.arange(self.num_envs, device=self.device)
+        return torch.as_tensor(env_ids, device=self.device, dtype=torch.long).reshape(-1)
+
+    def _set_pd_scale(self, xi: np.ndarray, ids: torch.Tensor):
+        scale = morph.pd_gain_scale(xi, self.eta)  # eta None -> morphology.DEFAULT_ETA
+        self.pd_scale[ids] = torch.as_tensor(scale, dtype=torch.float32, device=self.device)
+
+    def set_morphology(self, xi, env_ids=None) -> None:
+        """Give worlds ``env_ids`` (default all) the legs ``xi`` ((k, 4) or (4,)) in place, without rebuilding:
+        body mass/CoM/inertia, knee joint origin, collision boxes and foot sphere, then notify the solver
+        (MuJoCo-Warp recomputes subtree masses and inverse weights). Call reset() for those worlds afterwards:
+        robots keep their base pose, so longer legs start inside the ground."""
+        ids = self._ids(env_ids)
+        xi = morph.validate_xi_batch(np.array(np.broadcast_to(np.asarray(xi, dtype=np.float64), (len(ids), 4))),
+                                     morph.PHYSICAL_LIMITS)
+        with wp.ScopedDevice(self.wp_device):
+            write_morphology(self.model, self.layout, xi, ids.cpu().numpy())
+            self.solver.notify_model_changed(MORPH_FLAGS)
+            newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0)
+            self._read()
+        self.xi[ids] = torch.as_tensor(xi, dtype=torch.float32, device=self.device)
+        self._set_pd_scale(xi, ids)
+
+    def _per_env(self, value, n: int, width: int) -> torch.Tensor:
+        """``value`` as an (n, width) float tensor: one number for all, one per env, or (n, width)."""
+        v = torch.as_tensor(value, dtype=torch.float32, device=self.device)
+        if v.numel() == n * width:
+            return v.reshape(n, width)
+        if v.numel() in (1, n):
+            return v.reshape(-1, 1).expand(n, width)
+        if v.numel() == width:
+            return v.reshape(1, width).expand(n, width)
+        raise ValueError(f"expected {n} x {width} values, got shape {tuple(v.shape)}")
+
+    def set_dynamics(self, env_ids, friction=None, added_mass=None, com_offset=None, motor_strength=None) -> None:
+        """Domain randomisation of worlds ``env_ids``: friction (k,) of every robot shape (MuJoCo takes the larger of
+        the two geoms' coefficients and the terrain's is cfg.terrain_friction = 0.01, so this is the contact
+        friction), base mass added (k,) [kg], base CoM offset (k, 3) [m] in the trunk frame, motor strength (k,) or
+        (k, 12) multiplying the PD torque. Scalars apply to all k. Meant for reset time (notifies the solver)."""
+        ids = self._ids(env_ids)
+        lay, n = self.layout, len(ids)
+        flags = 0
+        if friction is not None:
+            f = self._per_env(friction, n, 1)[:, 0]
+            shapes = lay.shape_start + ids[:, None] * lay.shapes_per_world + torch.as_tensor(
+                lay.robot_shapes - lay.shape_start, device=self.device)[None, :]
+            wp.to_torch(self.model.shape_material_mu)[shapes] = f[:, None].expand_as(shapes)
+            self.friction[ids] = f
+            flags |= newton.ModelFlags.SHAPE_PROPERTIES
+        if added_mass is not None or com_offset is not None:
+            if added_mass is not None:
+                self.added_mass[ids] = self._per_env(added_mass, n, 1)[:, 0]
+            if com_offset is not None:
+                self.com_offset[ids] = self._per_env(com_offset, n, 3)
+            body = ids * lay.bodies_per_world + lay.trunk
+            mass = self._trunk_mass + self.added_mass[ids]
+            wp.to_torch(self.model.body_mass)[body] = mass
+            wp.to_torch(self.model.body_inv_mass)[body] = 1.0 / mass
+            wp.to_torch(self.model.body_com)[body] = self.com_offset[ids]
+            flags |= newton.ModelFlags.BODY_INERTIAL_PROPERTIES
+        if motor_strength is not None:
+            self.motor_strength[ids] = self._per_env(motor_strength, n, 12)
+        if flags:
+            with wp.ScopedDevice(self.wp_device):
+                self.solver.notify_model_changed(flags)
+
+    def push(self, env_ids, delta_vel_xy) -> None:
+        """Add ``delta_vel_xy`` (k, 2) [m/s] to the base's horizontal velocity of worlds ``env_ids`` (EP's pushes);
+        on device, takes effect in the next step."""
+        ids = self._ids(env_ids)
+        d = self._per_env(delta_vel_xy, len(ids), 2)
+        self._jqd()[ids, 0:2] += d
+        self.base_lin_vel[ids, 0:2] += d
+
+    # ------------------------------------------------------------------------------------------------------------
+    @property
+    def graph_captured(self) -> bool:
+        return self._graph is not None
+
+    def mujoco_arrays(self) -> dict:
+        """The solver's own per-world MuJoCo-Warp model arrays (numpy), by world and Newton world-local body/shape
+        index (rows of shapes MuJoCo does not simulate are NaN): what the physics really uses (tests, checks)."""
+        return mujoco_per_world(self.solver, self.layout, self.num_envs)

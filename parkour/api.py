@@ -1,0 +1,143 @@
+"""In-process training API (used by the co-design loop and by the CLI jobs).
+
+``cfg`` is a composed config with the groups morphology, env, task, sim, algo, runner, dr (+ device, seed); get one
+with :func:`load_config` ("pretrain" | "finetune" | "evaluate" + Hydra overrides).  Errors from bad input are
+:class:`parkour.jobs.JobError` (one-line message).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf, open_dict
+
+from parkour import jobs
+from parkour.jobs import JobError
+
+__all__ = ["JobError", "evaluate", "finetune", "load_config", "pretrain"]
+
+
+def load_config(job: str = "finetune", overrides: list[str] | tuple = ()) -> DictConfig:
+    """conf/<job>.yaml composed with Hydra overrides (no run dir is created)."""
+    cfg, _ = jobs.compose_job(job, list(overrides))
+    return cfg
+
+
+def _job_cfg(cfg: DictConfig, job: str) -> DictConfig:
+    out = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
+    with open_dict(out):
+        out.job = job
+        out.setdefault("resume", False)
+        out.setdefault("seed", 1)
+        out.setdefault("device", "cpu")
+    return out  # type: ignore[return-value]
+
+
+def _callbacks(cfg: DictConfig) -> list:
+    if cfg.morphology.get("xi") is None and str(cfg.dr.mode) == "temporal":
+        from envs.parkour_env import temporal_xi
+        from parkour.temporal_dr import TemporalDR
+
+        return [TemporalDR(temporal_xi(cfg.dr))]
+    return []
+
+
+def pretrain(cfg: DictConfig, run_dir: Path, overrides: list[str] | None = None) -> dict:
+    """Pre-train the generalist (dr=spatial|none|temporal) in run_dir.
+    Returns dict(checkpoint, iterations, wall_s, run_dir, exported, progress[, temporal_dr])."""
+    cfg = _job_cfg(cfg, "pretrain")
+    jobs.validate_morphology(cfg, required=False)
+    cbs = _callbacks(cfg)
+    out = jobs.train(cfg, Path(run_dir), cfg.get("checkpoint"), overrides=overrides, callbacks=cbs)
+    for cb in cbs:
+        out["temporal_dr"] = cb.summary()
+    return out
+
+
+def finetune(cfg: DictConfig, xi, checkpoint: str | None, run_dir: Path, overrides: list[str] | None = None) -> dict:
+    """Fine-tune ``checkpoint`` (actor + critic, fresh optimizer) on identical robots of morphology ``xi`` for
+    cfg.runner.max_iterations; ``checkpoint=None`` is standard training from scratch.
+    Returns dict(checkpoint=str, iterations=int, wall_s=float, run_dir, exported, progress)."""
+    cfg = jobs.with_xi(_job_cfg(cfg, "finetune"), xi)
+    jobs.validate_morphology(cfg, required=True)
+    return jobs.train(cfg, Path(run_dir), checkpoint, overrides=overrides)
+
+
+def _stats_summary(stats: dict, n: int) -> dict:
+    ret = stats["return"].double().cpu().numpy()
+    fell = stats["fell"].cpu().numpy() > 0.5
+    out = {
+        "mean_return": float(ret.mean()),
+        "stderr": float(ret.std(ddof=1) / math.sqrt(n)) if n > 1 else 0.0,
+        "episodes": int(n),
+        "goals_reached": float(stats["goals_reached"].mean()),
+        "goal_fraction": float(stats["goal_fraction"].mean()),
+        "falls": int(fell.sum()),
+        "fall_rate": float(fell.mean()),
+        "mean_episode_length": float(stats["length"].mean()),
+        "obstacles_cleared": float(stats["obstacles_cleared"].mean()),
+        "farthest_gap": float(stats["max_gap_cleared"].max()),
+        "highest_platform": float(stats["max_platform_cleared"].max()),
+        "mean_level": float(stats["level"].mean()),
+    }
+    return out
+
+
+def evaluate(cfg: DictConfig, xi, checkpoint: str, out_json: Path | None = None, env=None) -> dict:
+    """The paper's fitness (eq. 4): cfg.env.num_envs robots of morphology ``xi`` run one full episode each with the
+    deterministic (mean) action of ``checkpoint``'s actor.  Returns (and writes to out_json) dict(mean_return,
+    stderr, goals_reached, falls, episodes, farthest_gap, highest_platform, ...)."""
+    t0 = time.perf_counter()
+    cfg = jobs.with_xi(_job_cfg(cfg, "evaluate"), xi)
+    xi_arr = jobs.validate_morphology(cfg, required=True)
+    if not checkpoint:
+        raise JobError("evaluate needs checkpoint=PATH")
+    ckpt = jobs.read_checkpoint(checkpoint)
+    jobs.precheck_algo(ckpt, checkpoint, cfg)
+    jobs.seed_everything(int(cfg.seed))
+    env = jobs.build_env(cfg) if env is None else env
+    runner = jobs.build_runner(env, cfg, None)
+    jobs.check_compatible(ckpt, checkpoint, runner, need_critic=False)
+    runner.alg.load(ckpt, {"actor": True, "critic": False, "optimizer": False, "iteration": False}, strict=True)
+    policy = runner.get_inference_policy(device=str(env.device))
+
+    n = env.num_envs
+    ev = cfg.get("evaluate") or {}
+    max_steps = int(ev.get("max_steps") or env.max_episode_length + 1)
+    obs = env.reset()
+    env.reset_eval_stats()
+    steps = 0
+    with torch.inference_mode():
+        while steps < max_steps:
+            obs, _, _, _ = env.step(policy(obs))
+            steps += 1
+            if bool((env.episode_stats()["episodes"] > 0).all()):
+                break
+    stats = env.episode_stats(reduce="first")
+    finished = stats["episodes"] > 0
+    if not bool(finished.all()):
+        raise JobError(f"evaluation: {int((~finished).sum())} of {n} robots did not finish an episode in "
+                       f"{max_steps} steps (raise evaluate.max_steps)")
+    out = _stats_summary(stats, n)
+    out.update({
+        "xi": [float(v) for v in xi_arr],
+        "checkpoint": str(checkpoint),
+        "task": str(cfg.task.name),
+        "num_envs": int(n),
+        "seed": int(cfg.seed),
+        "steps": steps,
+        "wall_s": time.perf_counter() - t0,
+        "returns": [float(v) for v in stats["return"].cpu().numpy()],
+    })
+    if out_json is not None:
+        p = Path(out_json)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        tmp = p.with_suffix(p.suffix + ".tmp")
+        tmp.write_text(json.dumps(out, indent=1))
+        tmp.replace(p)
+    return out

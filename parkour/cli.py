@@ -1,0 +1,71 @@
+"""Command-line front end shared by ``python -m parkour.{pretrain,finetune,evaluate} [hydra overrides]``.
+
+The config is composed with Hydra's compose API rather than ``@hydra.main`` so that every failure (an unknown
+override, a bad ξ, a missing or incompatible checkpoint, an occupied run dir) is reported as one line and exit
+status 2, and so that Hydra never writes into a run dir before the job has validated its input.  ``hydra.run.dir``
+is honoured (default runs/<job>/<timestamp>).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from omegaconf import OmegaConf
+
+from parkour import api, jobs
+
+USAGE = """usage: python -m parkour.{job} [key=value ...]   (Hydra overrides)
+  e.g. experiment=smoke device=cuda:0 env.num_envs=6144 runner.max_iterations=6000 seed=2
+       hydra.run.dir=runs/x resume=true      (continue a killed run from its last checkpoint)
+  pretrain: dr=spatial|none|temporal algo=dreg|normal|areg|ppg task=parkour|long_jump|high_jump
+  finetune: checkpoint=PATH|null morphology.xi=[a,b,c,d]
+  evaluate: checkpoint=PATH morphology.xi=[a,b,c,d] [evaluate.out_json=PATH]"""
+
+
+def _run(job: str, argv: list[str]) -> int:
+    if any(a in ("-h", "--help") for a in argv):
+        print(USAGE.format(job=job))
+        return 0
+    overrides = list(argv)
+    cfg, run_dir = jobs.compose_job(job, overrides)
+    if cfg.resume:
+        overrides = jobs.resume_overrides(run_dir, overrides)
+        cfg, _ = jobs.compose_job(job, overrides + [f"hydra.run.dir={run_dir}", "resume=true"])
+    saved = [o for o in overrides if jobs._override_key(o) not in jobs.RUN_LOCATION_KEYS]
+
+    if job == "pretrain":
+        out = api.pretrain(cfg, run_dir, overrides=saved)
+    elif job == "finetune":
+        if OmegaConf.is_missing(cfg, "checkpoint"):
+            raise jobs.JobError("finetune needs checkpoint=PATH (a pretrained model_<it>.pt) or checkpoint=null "
+                                "(standard training from scratch)")
+        out = api.finetune(cfg, cfg.morphology.get("xi"), cfg.checkpoint, run_dir, overrides=saved)
+    elif job == "evaluate":
+        if OmegaConf.is_missing(cfg, "checkpoint") or not cfg.checkpoint:
+            raise jobs.JobError("evaluate needs checkpoint=PATH")
+        target = cfg.evaluate.get("out_json") or run_dir / "eval.json"
+        jobs.claim_run_dir(run_dir, resume=False)
+        out = api.evaluate(cfg, cfg.morphology.get("xi"), cfg.checkpoint, out_json=target)
+        run_dir.mkdir(parents=True, exist_ok=True)  # only after success: bad input leaves no run dir
+        OmegaConf.save(cfg, run_dir / "config.yaml", resolve=True)
+        out = {k: v for k, v in out.items() if k != "returns"}
+        out["json"] = str(target)
+    else:
+        raise ValueError(job)
+    out.pop("progress", None)
+    print(json.dumps(out, indent=1))
+    return 0
+
+
+def main(job: str, argv: list[str] | None = None) -> int:
+    from envs.morphology import MorphologyError
+
+    try:
+        return _run(job, sys.argv[1:] if argv is None else list(argv))
+    except (jobs.JobError, MorphologyError) as e:
+        print(f"{job}: error: {jobs.one_line(e)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{job}: interrupted", file=sys.stderr)
+        return 130

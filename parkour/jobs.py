@@ -1,0 +1,339 @@
+"""Shared machinery of the pretrain / finetune / evaluate jobs: config, run dirs, checkpoints, the runner.
+
+A job is: compose the Hydra config -> validate ξ and the checkpoint -> build the env and the rsl-rl runner -> only
+then claim the run dir (so bad input never leaves a half-written dir, let alone over an existing one) -> train ->
+export.  Every user error is a :class:`JobError` whose message is one line; the CLI prints it and exits 2.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import re
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from hydra import compose, initialize_config_dir
+from hydra.errors import HydraException
+from omegaconf import DictConfig, OmegaConf, open_dict
+
+from rsl_rl.runners import OnPolicyRunner
+from parkour.train_cfg import build_train_cfg
+
+REPO = Path(__file__).resolve().parents[1]
+CONF_DIR = REPO / "conf"
+CHECKPOINT_RE = re.compile(r"^model_(\d+)\.pt$")
+# What a resumed run may change on the command line; everything else comes from the run dir's saved overrides.
+RESUME_MUTABLE = ("device", "runner.max_iterations", "runner.save_interval")
+# Overrides that locate the run rather than configure it.
+RUN_LOCATION_KEYS = ("resume", "hydra.run.dir")
+META_FORMAT = "parkour-codesign/1"
+
+
+class JobError(Exception):
+    """Bad input to a job (config, checkpoint, ξ, run dir); the message is a single line."""
+
+
+def one_line(msg) -> str:
+    return " ".join(str(msg).split())
+
+
+# ----------------------------------------------------------------------------------------------------------- config
+def compose_job(job: str, overrides: list[str]) -> tuple[DictConfig, Path]:
+    """Compose conf/<job>.yaml with command-line overrides; return (cfg without the hydra node, run dir)."""
+    try:
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name=job):
+            cfg = compose(config_name=job, overrides=list(overrides), return_hydra_config=True)
+        run_dir = Path(str(cfg.hydra.run.dir))
+    except HydraException as e:
+        raise JobError(one_line(e)) from None
+    with open_dict(cfg):
+        del cfg["hydra"]
+    return cfg, run_dir
+
+
+def _override_key(override: str) -> str:
+    return override.split("=", 1)[0].lstrip("+~")
+
+
+def resume_overrides(run_dir: Path, overrides: list[str]) -> list[str]:
+    """The overrides a resumed run is composed with: the saved ones, plus the few that may change (RESUME_MUTABLE).
+
+    Any other override that is not already among the saved ones is an error: a resumed run must stay the run it was.
+    """
+    saved_file = run_dir / "overrides.json"
+    if not saved_file.is_file():
+        raise JobError(f"resume=true but {run_dir} has no overrides.json (not a run dir of this project)")
+    saved = json.loads(saved_file.read_text())
+    extra = [o for o in overrides if _override_key(o) not in RUN_LOCATION_KEYS and o not in saved]
+    bad = [o for o in extra if _override_key(o) not in RESUME_MUTABLE]
+    if bad:
+        raise JobError(
+            f"resume=true continues the run saved in {run_dir} (overrides {saved}); {bad[0]!r} would change it "
+            f"(only {', '.join(RESUME_MUTABLE)} may change)"
+        )
+    changed = {_override_key(o) for o in extra}
+    return [o for o in saved if _override_key(o) not in changed] + extra
+
+
+def validate_morphology(cfg: DictConfig, required: bool) -> np.ndarray | None:
+    """cfg.morphology.xi as a checked (4,) array (None if unset and not required)."""
+    from envs.morphology import MorphologyError, validate_xi
+
+    xi = cfg.morphology.get("xi")
+    if xi is None:
+        if required:
+            raise JobError(f"{cfg.job} needs a morphology: pass morphology.xi=[a,b,c,d]")
+        return None
+    try:
+        values = OmegaConf.to_container(xi) if OmegaConf.is_config(xi) else xi
+        return validate_xi(values, bounds=tuple(cfg.morphology.bounds))
+    except MorphologyError as e:
+        raise JobError(one_line(e)) from None
+
+
+def with_xi(cfg: DictConfig, xi) -> DictConfig:
+    """A copy of cfg with morphology.xi set (identical robots)."""
+    out = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
+    out.morphology.xi = None if xi is None else [float(v) for v in np.asarray(xi, dtype=float).ravel()]
+    return out  # type: ignore[return-value]
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+# ------------------------------------------------------------------------------------------------------ checkpoints
+def list_checkpoints(run_dir: Path) -> list[Path]:
+    """model_<it>.pt in run_dir, by iteration."""
+    if not Path(run_dir).is_dir():
+        return []
+    found = [(int(m.group(1)), p) for p in Path(run_dir).iterdir() if (m := CHECKPOINT_RE.match(p.name))]
+    return [p for _, p in sorted(found)]
+
+
+def read_checkpoint(path) -> dict:
+    p = Path(str(path))
+    if not p.is_file():
+        raise JobError(f"checkpoint not found: {p}")
+    try:
+        ckpt = torch.load(p, map_location="cpu", weights_only=False)
+    except Exception as e:  # truncated file, not a torch file, ...
+        raise JobError(f"checkpoint {p} is not readable ({type(e).__name__}: {one_line(e)[:160]})") from None
+    if not isinstance(ckpt, dict) or "actor_state_dict" not in ckpt:
+        raise JobError(f"checkpoint {p} is not an rsl-rl checkpoint (no actor_state_dict)")
+    return ckpt
+
+
+def precheck_algo(ckpt: dict, path, cfg: DictConfig) -> None:
+    """The cheap part of check_compatible, before the (slow) env is built: same algorithm."""
+    algo = (ckpt.get("infos") or {}).get("algo")
+    if algo not in (None, cfg.algo.name):
+        raise JobError(f"checkpoint {path} was trained with algo={algo}, this job uses algo={cfg.algo.name} "
+                       f"(pass algo={algo})")
+
+
+def check_compatible(ckpt: dict, path, runner: "ParkourRunner", need_critic: bool = True) -> None:
+    """Raise JobError unless the checkpoint's networks fit this job's runner (same algo, obs sizes, layout)."""
+    info = ckpt.get("infos") or {}
+    meta = runner.meta
+    if info.get("algo") not in (None, meta["algo"]):
+        raise JobError(
+            f"checkpoint {path} was trained with algo={info['algo']}, this job uses algo={meta['algo']} "
+            f"(pass algo={info['algo']})"
+        )
+    for group, dim in (info.get("obs_dims") or {}).items():
+        if group in meta["obs_dims"] and meta["obs_dims"][group] != dim:
+            raise JobError(
+                f"checkpoint {path} expects observation group '{group}' of size {dim}, the env gives "
+                f"{meta['obs_dims'][group]} (other env/task/observation config)"
+            )
+    nets = [("actor", runner.alg._raw_actor)] + ([("critic", runner.alg._raw_critic)] if need_critic else [])
+    for name, model in nets:
+        theirs = ckpt.get(f"{name}_state_dict")
+        if theirs is None:
+            raise JobError(f"checkpoint {path} has no {name}_state_dict")
+        ours = model.state_dict()
+        missing, unexpected = sorted(set(ours) - set(theirs)), sorted(set(theirs) - set(ours))
+        if missing or unexpected:
+            raise JobError(
+                f"checkpoint {path}: the {name} network differs from this job's (missing {missing[:2]}, unexpected "
+                f"{unexpected[:2]}): other algo or network config?"
+            )
+        for key, value in ours.items():
+            if tuple(theirs[key].shape) != tuple(value.shape):
+                raise JobError(
+                    f"checkpoint {path}: {name} tensor {key} has shape {tuple(theirs[key].shape)}, this job needs "
+                    f"{tuple(value.shape)} (other observation size or network config)"
+                )
+
+
+# ----------------------------------------------------------------------------------------------------------- runner
+class ParkourRunner(OnPolicyRunner):
+    """OnPolicyRunner that embeds job metadata in every checkpoint, saves atomically (a kill mid-save never leaves
+    a truncated model_<it>.pt for resume to trip on) and appends one progress line per iteration."""
+
+    def __init__(self, env, train_cfg: dict, log_dir: str | None, device: str, meta: dict, job: str = "train"):
+        super().__init__(env, train_cfg, log_dir=log_dir, device=device)
+        obs = env.get_observations()
+        self.meta = dict(meta, obs_dims={k: int(v.shape[-1]) for k, v in obs.items()},
+                         num_actions=int(env.num_actions), obs_groups=self.cfg["obs_groups"])
+        self.job = job
+        self.progress: list[dict] = []
+        self._log = self.logger.log
+        self.logger.log = self._log_and_record  # type: ignore[method-assign]
+
+    def save(self, path: str, infos: dict | None = None) -> None:
+        saved = self.alg.save()
+        saved["iter"] = self.current_learning_iteration
+        saved["infos"] = self.meta if infos is None else infos
+        tmp = f"{path}.tmp"
+        torch.save(saved, tmp)
+        os.replace(tmp, path)
+        self.logger.save_model(path, self.current_learning_iteration)  # type: ignore[arg-type]
+
+    def _log_and_record(self, **kw) -> None:
+        self._log(**kw)
+        buffers = self.logger.step_buffers
+        mean = lambda key: float(np.mean(buffers[key])) if key in buffers and len(buffers[key]) else None  # noqa: E731
+        row = {
+            "it": kw["it"],
+            "mean_reward": mean("Training/mean_reward"),
+            "mean_episode_length": float(np.mean(self.logger.length_buffer)) if self.logger.length_buffer else None,
+            "discounted_return_gamma": mean("Training/discounted_return_gamma"),
+            "collect_s": kw["collect_time"],
+            "learn_s": kw["learn_time"],
+            **{f"loss/{k}": float(v) for k, v in kw["loss_dict"].items()},
+            **{k: float(v) for k, v in kw["stats_dict"].items()},
+        }
+        self.progress.append(row)
+        if self.logger.log_dir is not None:
+            with open(Path(self.logger.log_dir) / "progress.jsonl", "a") as f:
+                f.write(json.dumps(row) + "\n")
+        r = "n/a" if row["mean_reward"] is None else f"{row['mean_reward']:.3f}"
+        print(f"[{self.job}] it {kw['it'] + 1}/{kw['total_it']} episode reward {r} "
+              f"collect {kw['collect_time']:.2f}s learn {kw['learn_time']:.2f}s", flush=True)
+
+
+def build_env(cfg: DictConfig):
+    from envs.parkour_env import ParkourEnv
+
+    return ParkourEnv(cfg, cfg.device)
+
+
+def build_runner(env, cfg: DictConfig, log_dir: Path | None) -> ParkourRunner:
+    train_cfg = build_train_cfg(cfg.algo, cfg.runner, run_name=f"{cfg.job}:{cfg.algo.name}:{cfg.task.name}")
+    meta = {
+        "format": META_FORMAT,
+        "job": cfg.job,
+        "algo": cfg.algo.name,
+        "algo_class": cfg.algo.class_name,
+        "task": cfg.task.name,
+        "dr": cfg.dr.mode,
+        "xi": None if cfg.morphology.get("xi") is None else [float(v) for v in cfg.morphology.xi],
+    }
+    try:
+        return ParkourRunner(env, train_cfg, None if log_dir is None else str(log_dir), cfg.device, meta, cfg.job)
+    except (TypeError, ValueError) as e:  # unknown algorithm kwarg, bad obs group, ...
+        raise JobError(f"cannot build the {cfg.algo.name} learner: {one_line(e)}") from None
+
+
+def env_xi(env) -> np.ndarray | None:
+    xi = getattr(env, "xi", None)
+    return None if xi is None else torch.as_tensor(xi).detach().cpu().numpy()
+
+
+def claim_run_dir(run_dir: Path, resume: bool) -> None:
+    """Make sure starting a run in run_dir overwrites nothing (resume continues it instead)."""
+    if resume:
+        return
+    if run_dir.exists() and any(run_dir.iterdir()):
+        raise JobError(
+            f"run dir {run_dir} already exists and is not empty: pass resume=true to continue it, or set "
+            "hydra.run.dir to a new directory"
+        )
+
+
+def write_run_files(run_dir: Path, cfg: DictConfig, env, overrides: list[str] | None) -> None:
+    run_dir.mkdir(parents=True, exist_ok=True)
+    OmegaConf.save(cfg, run_dir / "config.yaml", resolve=True)
+    if overrides is not None:
+        (run_dir / "overrides.json").write_text(json.dumps(list(overrides)))
+    xi = env_xi(env)
+    (run_dir / "xi.json").write_text(json.dumps({
+        "mode": "fixed" if cfg.morphology.get("xi") is not None else cfg.dr.mode,
+        "bounds": list(cfg.morphology.bounds),
+        "xi": None if xi is None else np.round(xi, 6).tolist(),
+    }))
+
+
+def export_policy(runner: ParkourRunner, run_dir: Path, export_cfg) -> dict:
+    out = {}
+    folder = run_dir / "exported"
+    if export_cfg.get("jit", True):
+        runner.export_policy_to_jit(str(folder), "policy.pt")
+        out["jit"] = str(folder / "policy.pt")
+    if export_cfg.get("onnx", True):
+        runner.export_policy_to_onnx(str(folder), "policy.onnx")
+        out["onnx"] = str(folder / "policy.onnx")
+    return out
+
+
+# ------------------------------------------------------------------------------------------------------------- train
+def train(cfg: DictConfig, run_dir: Path, init_checkpoint: str | None = None, overrides: list[str] | None = None,
+          callbacks=(), env=None) -> dict:
+    """Train per cfg in run_dir: fresh, warm-started from init_checkpoint (actor+critic, fresh optimizer and
+    iteration count), or, with cfg.resume, continued from run_dir's last checkpoint (everything restored)."""
+    t0 = time.perf_counter()
+    run_dir = Path(run_dir)
+    resume = bool(cfg.get("resume", False))
+    claim_run_dir(run_dir, resume)
+    resume_from = None
+    if resume:
+        ckpts = list_checkpoints(run_dir)
+        if not ckpts:
+            raise JobError(f"resume=true but {run_dir} holds no model_<it>.pt checkpoint")
+        resume_from = ckpts[-1]
+    init = read_checkpoint(init_checkpoint) if init_checkpoint and resume_from is None else None
+    if init is not None:
+        precheck_algo(init, init_checkpoint, cfg)
+
+    seed_everything(int(cfg.seed))
+    env = build_env(cfg) if env is None else env
+    runner = build_runner(env, cfg, run_dir)
+    if resume_from is not None:
+        ckpt = read_checkpoint(resume_from)
+        check_compatible(ckpt, resume_from, runner)
+        runner.alg.load(ckpt, None, strict=True)
+        runner.current_learning_iteration = int(ckpt["iter"])
+        print(f"[{cfg.job}] resuming {run_dir} from {resume_from.name} (iteration {ckpt['iter']})", flush=True)
+    elif init is not None:
+        check_compatible(init, init_checkpoint, runner)
+        # Fine-tuning: actor and critic (with their normalizers), a fresh optimizer, iterations from 0.
+        runner.alg.load(init, {"actor": True, "critic": True, "optimizer": False, "iteration": False}, strict=True)
+        print(f"[{cfg.job}] actor and critic loaded from {init_checkpoint} (fresh optimizer)", flush=True)
+
+    write_run_files(run_dir, cfg, env, overrides if not resume else None)
+    for cb in callbacks:
+        cb.attach(runner, cfg)
+    total = int(cfg.runner.max_iterations)
+    done = 0 if runner.current_learning_iteration is None else runner.current_learning_iteration + 1
+    if total - done > 0:
+        runner.learn(total - done, init_at_random_ep_len=bool(cfg.runner.init_at_random_ep_len))
+    else:
+        print(f"[{cfg.job}] {run_dir} already has {done} of {total} iterations", flush=True)
+    exported = export_policy(runner, run_dir, cfg.runner.export)
+    ckpts = list_checkpoints(run_dir)
+    return {
+        "checkpoint": str(ckpts[-1]) if ckpts else None,
+        "iterations": 0 if runner.current_learning_iteration is None else runner.current_learning_iteration + 1,
+        "wall_s": time.perf_counter() - t0,
+        "run_dir": str(run_dir),
+        "exported": exported,
+        "progress": runner.progress,
+    }

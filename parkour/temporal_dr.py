@@ -1,0 +1,77 @@
+"""Temporal-DR baseline (paper Sec. III-B): all robots share one morphology, which steps through the 81-point grid,
+switching every 1/81 of the run.
+
+The paper reloads the simulator for every switch (~2x training time).  Here the switch is in place: Newton's model
+arrays are rewritten by env.set_morphology (no rebuild), which also re-spawns the robots at their new standing height.
+The switch happens inside the first env.step of the iteration it belongs to, and is reported to the learner as a
+time-out of every episode (dones = time_outs = 1): the transition that step stored was made on the old legs, and the
+critic bootstraps it instead of mistaking the re-spawn for a terminal state.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import torch
+
+
+def switch_index(it: int, total_iterations: int, num_morphologies: int) -> int:
+    """Morphology k in use at iteration it: k = floor(it * K / total), so each gets 1/K of the run."""
+    return min(num_morphologies - 1, it * num_morphologies // max(int(total_iterations), 1))
+
+
+class TemporalDR:
+    """Runner attachment: schedules env.set_morphology from OnPolicyRunner's iteration callback."""
+
+    def __init__(self, xis: np.ndarray):
+        self.xis = np.asarray(xis, dtype=np.float64)
+        self.current: int | None = None
+        self.pending: int | None = None
+        self.switch_times: list[float] = []
+
+    def attach(self, runner, cfg) -> None:
+        self.total = int(cfg.runner.max_iterations)
+        env = self.env = runner.env
+        start = 0 if runner.current_learning_iteration is None else runner.current_learning_iteration + 1
+        # The env starts on xis[0]; a resumed run starts on the morphology its iteration belongs to.
+        k = switch_index(start, self.total, len(self.xis))
+        self.current = 0
+        if k != 0:
+            self._switch(k)
+        step = env.step
+
+        def step_with_switch(actions):
+            obs, rew, dones, extras = step(actions)
+            if self.pending is not None:
+                obs = self._switch(self.pending)
+                dones = torch.ones_like(dones)
+                extras["time_outs"] = torch.ones_like(dones, dtype=torch.bool)
+                self.pending = None
+            return obs, rew, dones, extras
+
+        env.step = step_with_switch
+        runner.iteration_callbacks.append(self.on_iteration)
+
+    def _switch(self, k: int):
+        t0 = time.perf_counter()
+        obs = self.env.set_morphology(self.xis[k])
+        if torch.device(self.env.device).type == "cuda":
+            torch.cuda.synchronize()
+        dt = time.perf_counter() - t0
+        self.switch_times.append(dt)
+        print(f"[temporal-dr] morphology {k + 1}/{len(self.xis)} xi={np.round(self.xis[k], 3).tolist()} "
+              f"switched in place in {dt * 1e3:.1f} ms", flush=True)
+        self.current = k
+        return obs
+
+    def on_iteration(self, runner, it: int, loss_dict: dict, stats_dict: dict) -> None:
+        k = switch_index(it + 1, self.total, len(self.xis))
+        if k != self.current and it + 1 < self.total:
+            self.pending = k
+        stats_dict["DR/temporal_index"] = float(self.current)
+        stats_dict["DR/temporal_switch_s_total"] = float(sum(self.switch_times))
+
+    def summary(self) -> dict:
+        return {"switches": len(self.switch_times), "switch_s_total": float(sum(self.switch_times)),
+                "switch_s_mean": float(np.mean(self.switch_times)) if self.switch_times else 0.0}

@@ -1,0 +1,174 @@
+"""End-to-end jobs on the real envs.parkour_env.ParkourEnv (experiment=smoke: 4 robots, 2 iterations, tiny terrain).
+
+smoke pretrain (subprocess, the real `python -m` entry point) -> checkpoint -> fine-tune (loads actor and critic, not
+the optimizer) -> evaluate JSON; resume after a SIGKILL continues the iteration count; bad input fails with one line.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from parkour import api, cli, jobs
+
+REPO = Path(__file__).resolve().parents[1]
+SMOKE = ["experiment=smoke"]
+
+
+def _python_m(job, args, **kw):
+    return subprocess.Popen([sys.executable, "-m", f"parkour.{job}", *args], cwd=REPO, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, **kw)
+
+
+@pytest.fixture(scope="module")
+def pretrained(tmp_path_factory):
+    run = tmp_path_factory.mktemp("jobs") / "pretrain"
+    proc = _python_m("pretrain", [*SMOKE, f"hydra.run.dir={run}"])
+    out, _ = proc.communicate(timeout=300)
+    assert proc.returncode == 0, out[-3000:]
+    return run, out
+
+
+def test_pretrain_writes_run_dir(pretrained):
+    run, out = pretrained
+    assert [p.name for p in jobs.list_checkpoints(run)] == ["model_0.pt", "model_1.pt"]
+    assert list(run.glob("events.out.tfevents.*")), "no tensorboard events"
+    assert (run / "exported" / "policy.pt").is_file() and (run / "exported" / "policy.onnx").is_file()
+    cfg = (run / "config.yaml").read_text()
+    assert "gamma_reg: 0.97" in cfg and "num_envs: 4" in cfg
+    xi = json.loads((run / "xi.json").read_text())
+    assert xi["mode"] == "spatial" and np.asarray(xi["xi"]).shape == (4, 4)
+    assert len(np.unique(np.round(xi["xi"], 4), axis=0)) == 4  # spatial DR: every robot its own legs
+    ckpt = torch.load(run / "model_1.pt", weights_only=False)
+    assert ckpt["iter"] == 1 and ckpt["infos"]["algo"] == "dreg"
+    assert "[pretrain] it 2/2" in out  # progress output
+    rows = [json.loads(l) for l in (run / "progress.jsonl").read_text().splitlines()]
+    assert [r["it"] for r in rows] == [0, 1] and rows[0]["Algo/gamma_reg"] == 0.97
+    # exported JIT policy == the checkpoint's actor (normalizer included)
+    jit = torch.jit.load(str(run / "exported" / "policy.pt"))
+    x = torch.randn(3, ckpt["infos"]["obs_dims"]["policy"])
+    assert jit(x).shape == (3, 12)
+
+
+class _Probe:
+    """Train callback: records the learner right after loading, before the first iteration."""
+
+    def attach(self, runner, cfg):
+        self.actor = {k: v.clone() for k, v in runner.alg.actor.state_dict().items()}
+        self.critic = {k: v.clone() for k, v in runner.alg.critic.state_dict().items()}
+        self.opt_state = runner.alg.optimizer.state_dict()["state"]
+        self.lr = runner.alg.optimizer.param_groups[0]["lr"]
+        self.start = runner.current_learning_iteration
+        self.env_xi = runner.env.xi.detach().cpu().numpy().copy()
+
+
+def test_finetune_loads_actor_and_critic_not_optimizer_then_evaluate(pretrained, tmp_path, capsys):
+    run, _ = pretrained
+    ckpt_path = run / "model_1.pt"
+    ckpt = torch.load(ckpt_path, weights_only=False)
+    assert ckpt["optimizer_state_dict"]["state"], "pretrain checkpoint should carry Adam moments"
+    xi = [1.2, 0.8, 1.1, 0.9]
+    cfg = api.load_config("finetune", SMOKE)
+    cfg = jobs.with_xi(api._job_cfg(cfg, "finetune"), xi)
+    probe = _Probe()
+    out = jobs.train(cfg, tmp_path / "ft", str(ckpt_path), overrides=[], callbacks=[probe])
+    for k, v in ckpt["actor_state_dict"].items():
+        assert torch.equal(probe.actor[k], v), k
+    for k, v in ckpt["critic_state_dict"].items():
+        assert torch.equal(probe.critic[k], v), k
+    assert probe.opt_state == {} and probe.lr == pytest.approx(2e-4)  # fresh optimizer at the config's lr
+    assert probe.start is None  # iterations restart at 0
+    np.testing.assert_allclose(probe.env_xi, np.tile(xi, (4, 1)), atol=1e-6)  # identical robots
+    assert out["iterations"] == 2 and out["checkpoint"].endswith("model_1.pt")
+    assert json.loads((tmp_path / "ft" / "xi.json").read_text())["mode"] == "fixed"
+
+    # evaluate the fine-tuned checkpoint through the CLI front end
+    target = tmp_path / "eval.json"
+    rc = cli.main("evaluate", [*SMOKE, f"checkpoint={out['checkpoint']}", "morphology.xi=[1.2,0.8,1.1,0.9]",
+                               f"hydra.run.dir={tmp_path / 'ev'}", f"evaluate.out_json={target}"])
+    printed = capsys.readouterr().out
+    assert rc == 0
+    res = json.loads(target.read_text())
+    assert res["episodes"] == 4 and len(res["returns"]) == 4
+    assert res["mean_return"] == pytest.approx(np.mean(res["returns"]))
+    assert res["stderr"] == pytest.approx(np.std(res["returns"], ddof=1) / 2)
+    for key in ("goals_reached", "falls", "farthest_gap", "highest_platform"):
+        assert key in res
+    assert '"mean_return"' in printed
+
+
+def test_resume_after_kill_continues_iteration_count(tmp_path):
+    run = tmp_path / "killed"
+    args = [*SMOKE, "runner.max_iterations=12", f"hydra.run.dir={run}"]
+    proc = _python_m("pretrain", args, start_new_session=True)
+    deadline = time.time() + 240
+    while not (run / "model_2.pt").exists():
+        assert proc.poll() is None, proc.stdout.read()[-2000:]
+        assert time.time() < deadline
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    last = jobs.list_checkpoints(run)[-1]
+    k = int(last.stem.split("_")[1])
+    assert 2 <= k < 11, "the run should have been killed mid-way"
+
+    rc = cli.main("pretrain", [*args, "resume=true"])
+    assert rc == 0
+    final = torch.load(run / "model_11.pt", weights_only=False)
+    assert final["iter"] == 11
+    its = [json.loads(l)["it"] for l in (run / "progress.jsonl").read_text().splitlines()]
+    assert its[-(11 - k):] == list(range(k + 1, 12))  # the resumed run started right after the last checkpoint
+
+
+def _fails(job, args, capsys):
+    rc = cli.main(job, args)
+    err = capsys.readouterr().err.strip()
+    assert rc == 2, err
+    assert len(err.splitlines()) == 1, err
+    return err
+
+
+def test_bad_input_gives_one_line_and_leaves_run_dirs_alone(pretrained, tmp_path, capsys):
+    run, _ = pretrained
+    ck = run / "model_1.pt"
+    new = tmp_path / "new"
+    xi = "morphology.xi=[1,1,1,1]"
+    base = [*SMOKE, f"hydra.run.dir={new}"]
+    assert "not found" in _fails("finetune", [*base, f"checkpoint={tmp_path / 'nope.pt'}", xi], capsys)
+    assert "not readable" in _fails("finetune", [*base, f"checkpoint={run / 'config.yaml'}", xi], capsys)
+    assert "algo=dreg" in _fails("finetune", [*base, f"checkpoint={ck}", xi, "algo=ppg"], capsys)
+    assert "outside the bounds" in _fails("finetune", [*base, f"checkpoint={ck}", "morphology.xi=[1.5,1,1,1]"],
+                                          capsys)
+    assert "outside the bounds" in _fails("evaluate", [*base, f"checkpoint={ck}", "morphology.xi=[1,1,0.5,1]"],
+                                          capsys)
+    assert "Could not override 'nonsense'" in _fails("pretrain", [*base, "nonsense=3"], capsys)
+    # other observation size: a coarser height scan
+    err = _fails("evaluate", [*base, f"checkpoint={ck}", xi, "env.scan.x=[-0.45,1.2,6]"], capsys)
+    assert "observation group 'policy'" in err
+    assert not new.exists(), "a failed job must not leave a run dir"
+    # an existing run dir is never overwritten
+    before = {p.name: p.stat().st_mtime_ns for p in run.iterdir()}
+    assert "already exists" in _fails("pretrain", [*SMOKE, f"hydra.run.dir={run}"], capsys)
+    assert {p.name: p.stat().st_mtime_ns for p in run.iterdir()} == before
+
+
+def test_temporal_dr_switches_in_place(tmp_path):
+    from envs.parkour_env import temporal_xi
+
+    cfg = api.load_config("pretrain", [*SMOKE, "dr=temporal", "runner.max_iterations=3"])
+    out = api.pretrain(cfg, tmp_path / "tdr")
+    grid = temporal_xi(cfg.dr)
+    assert grid.shape == (81, 4)
+    # iterations 0, 1, 2 of 3 use morphologies 0, 27, 54 (each 1/81 of the run)
+    assert out["temporal_dr"]["switches"] == 2
+    rows = [json.loads(l) for l in (tmp_path / "tdr" / "progress.jsonl").read_text().splitlines()]
+    assert [r["DR/temporal_index"] for r in rows] == [0.0, 27.0, 54.0]

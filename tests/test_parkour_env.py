@@ -1,0 +1,191 @@
+"""ParkourEnv on CPU with a handful of robots of different ξ on a small terrain grid: obs groups, privileged contents,
+waypoints, resets of a subset, extras, episode statistics, in-place morphology change, no NaN."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from envs import morphology as M
+from envs import observations as O
+from envs import rewards as R
+from envs.parkour_env import STAT_KEYS, ParkourEnv, assign_tiles, initial_xi, temporal_xi
+
+ROOT = Path(__file__).resolve().parents[1]
+N = 6
+
+
+def compose(task="parkour", dr="spatial", **env_over):
+    load = lambda p: OmegaConf.load(ROOT / "conf" / f"{p}.yaml")  # noqa: E731
+    cfg = OmegaConf.create({"env": load("env/default"), "task": load(f"task/{task}"), "sim": load("sim/default"),
+                            "morphology": load("morphology/default"), "dr": load(f"dr/{dr}"), "seed": 0})
+    small = {"num_envs": N, "terrain": {"num_rows": 3, "num_cols": 2, "border": 1.0}}
+    cfg.env = OmegaConf.merge(cfg.env, small, env_over)
+    return cfg
+
+
+@pytest.fixture(scope="module")
+def env():
+    return ParkourEnv(compose(), "cpu")
+
+
+def test_obs_groups_and_privileged_contents(env):
+    obs = env.get_observations()
+    H = int(env.cfg.env.observations.history_len)
+    n_scan = env.scan_points.shape[0]
+    dp = O.PROPRIO_DIM * (1 + H) + n_scan
+    assert obs["policy"].shape == (N, dp)
+    assert obs["critic"].shape == (N, dp + O.EXPLICIT_PRIV_DIM + O.PRIV_DIM)
+    assert torch.equal(obs["critic"][:, :dp], obs["policy"])
+    e = obs["critic"][:, dp + O.EXPLICIT_PRIV_DIM:]
+    s = env.sim
+    # e_t = [added mass, CoM (3), xi - 1 (4), friction, motor strength - 1 (12)] with unit scales
+    assert torch.allclose(e[:, 0], s.added_mass)
+    assert torch.allclose(e[:, 1:4], s.com_offset)
+    assert torch.allclose(e[:, 4:8], env.xi - 1.0)
+    assert torch.allclose(e[:, 8], s.friction)
+    assert torch.allclose(e[:, 9:21], s.motor_strength - 1.0)
+    assert len({tuple(np.round(x, 4)) for x in env.xi.numpy()}) == N          # spatial DR: all different
+    eta = OmegaConf.to_container(env.cfg.morphology.eta)                       # the paper's PD correction reaches the sim
+    assert np.allclose(s.pd_scale.numpy(), M.pd_gain_scale(env.xi.numpy().astype(np.float64), eta), atol=1e-5)
+    lo, hi = env.cfg.dr.physical.friction
+    assert torch.all((s.friction >= lo) & (s.friction <= hi)) and s.friction.std() > 0
+    # fresh tensors: a later step must not change what was returned before
+    before = obs["policy"].clone()
+    env.step(torch.zeros(N, 12))
+    assert torch.equal(obs["policy"], before)
+
+
+def test_steps_without_nan_and_extras(env):
+    for _ in range(10):
+        obs, rew, dones, extras = env.step(torch.randn(N, 12, generator=torch.Generator().manual_seed(1)))
+        for v in obs.values():
+            assert torch.isfinite(v).all()
+        assert torch.isfinite(rew).all() and rew.shape == (N,) and dones.dtype == torch.bool
+        assert extras["time_outs"].shape == (N,) and extras["time_outs"].dtype == torch.bool
+        assert "log" in extras
+    assert (rew >= 0).all()                                                    # only_positive_rewards (EP)
+
+
+def test_reset_touches_only_reset_worlds_and_logs(env):
+    env.reset()
+    for _ in range(5):
+        env.step(torch.zeros(N, 12))
+    env.reset_eval_stats()
+    pos_before = env.sim.base_pos.clone()
+    len_before = env.episode_length_buf.clone()
+    env.episode_length_buf[0] = env.max_episode_length - 1                   # world 0 times out on this step
+    _, _, dones, extras = env.step(torch.zeros(N, 12))
+    assert dones.tolist() == [True] + [False] * (N - 1)
+    assert extras["time_outs"].tolist() == [True] + [False] * (N - 1)
+    assert env.episode_length_buf[0] == 0
+    assert torch.equal(env.episode_length_buf[1:], len_before[1:] + 1)
+    # world 0 is back at its spawn point; the others moved on from where they were (one 20 ms step)
+    assert torch.allclose(env.sim.base_pos[0, :2], env.env_spawn[0])
+    assert (env.sim.base_pos[1:] - pos_before[1:]).norm(dim=-1).max() < 0.1
+    log = extras["log"]
+    for k in env.episode_sums:
+        assert log["rew_" + k].shape == (1,)
+    assert {"terrain_level", "goal_fraction", "fell"} <= set(log)
+    st = env.episode_stats()
+    assert st["episodes"].tolist() == [1] + [0] * (N - 1)
+    assert st["length"][0] == env.max_episode_length and st["fell"][0] == 0
+    assert set(STAT_KEYS) <= set(st)
+
+
+def test_waypoint_reached_advances_goal(env):
+    env.reset()
+    g0 = env.env_goals[1, 0]
+    ids = torch.tensor([1])
+    z = env.sampler.heights(g0[None]) + env._stand_h[1] + 0.02
+    env.sim.reset(ids, torch.cat([g0, z])[None], torch.zeros(1), env.q0[None])  # stand on the first waypoint
+    env.step(torch.zeros(N, 12))
+    assert env.goal_idx[1] == 1 and env.goal_idx[2] == 0
+    # the goal direction now points at waypoint 1: target yaw = heading from the base to it
+    obs = env.get_observations()["policy"]
+    rel = env.env_goals[1, 1] - env.sim.base_pos[1, :2]
+    _, _, yaw = O.euler_xyz(env.sim.base_quat[1:2])
+    expect = R.wrap_angle(yaw - torch.atan2(rel[1], rel[0]))
+    assert obs[1, O.YAW_SLICE.start].item() == pytest.approx(expect.item(), abs=1e-4)
+
+
+def test_fall_below_terrain_terminates(env):
+    env.reset()
+    env.reset_eval_stats()
+    ids = torch.tensor([2])
+    xy = env.env_spawn[2]
+    env.sim.reset(ids, torch.tensor([[xy[0], xy[1], -0.6]]), torch.zeros(1), env.q0[None])
+    _, _, dones, extras = env.step(torch.zeros(N, 12))
+    assert dones[2] and not extras["time_outs"][2]
+    assert env.episode_stats()["fell"][2] == 1
+
+
+def test_set_morphology_in_place(env):
+    xi = torch.tensor([0.7, 1.3, 1.2, 0.8])
+    obs = env.set_morphology(xi)
+    assert torch.allclose(env.xi, xi.expand(N, 4))
+    dp = obs["policy"].shape[1] + O.EXPLICIT_PRIV_DIM
+    assert torch.allclose(obs["critic"][:, dp + 4: dp + 8], (xi - 1).expand(N, 4))
+    for _ in range(5):
+        obs, *_ = env.step(torch.zeros(N, 12))
+    assert torch.isfinite(obs["critic"]).all()
+    # one world back to nominal: the others keep theirs
+    env.set_morphology(np.ones(4), env_ids=[3])
+    assert torch.allclose(env.xi[3], torch.ones(4)) and torch.allclose(env.xi[4], xi)
+
+
+def test_morphology_modes():
+    rng = np.random.default_rng(0)
+    assert np.allclose(initial_xi(compose(dr="none"), 4, rng), 1.0)
+    sp = initial_xi(compose(dr="spatial"), 64, rng)
+    assert sp.min() >= 0.6 and sp.max() <= 1.4 and sp.std(axis=0).min() > 0.1
+    fixed = compose(dr="spatial")
+    fixed.morphology.xi = [0.8, 0.9, 1.1, 1.2]
+    assert np.allclose(initial_xi(fixed, 3, rng), [[0.8, 0.9, 1.1, 1.2]] * 3)
+    grid = temporal_xi(compose(dr="temporal").dr)
+    assert grid.shape == (81, 4) and np.allclose(grid[:, 0], grid[:, 2]) and np.allclose(grid[:, 1], grid[:, 3])
+    assert np.allclose(initial_xi(compose(dr="temporal"), 2, rng), grid[[0, 0]])
+
+
+def test_corners_and_centre_of_xi_space_random_actions_no_nan():
+    """The 16 corners and the centre of ξ-space on parkour terrain, 10 s of random actions: finite obs/rewards."""
+    lo, hi = OmegaConf.load(ROOT / "conf/morphology/default.yaml").bounds
+    corners = np.array(np.meshgrid(*[[lo, hi]] * 4, indexing="ij")).reshape(4, -1).T
+    xis = np.vstack([corners, np.full((1, 4), (lo + hi) / 2)])
+    cfg = compose(num_envs=len(xis))
+    e = ParkourEnv(cfg, "cpu")
+    e.set_morphology(xis)
+    assert torch.allclose(e.xi, torch.as_tensor(xis, dtype=torch.float32))
+    g = torch.Generator().manual_seed(0)
+    for _ in range(int(10.0 / e.dt)):
+        obs, rew, dones, _ = e.step(torch.randn(len(xis), 12, generator=g))
+        assert torch.isfinite(obs["critic"]).all() and torch.isfinite(rew).all()
+    assert torch.isfinite(e.sim.base_pos).all()
+
+
+def test_last_waypoint_is_a_time_out_and_promotes(env):
+    env.terrain_levels[1] = 0
+    env.reset()
+    env.reset_eval_stats()
+    G = env.num_goals
+    last = env.env_goals[1, G - 1]
+    z = env.sampler.heights(last[None]) + env._stand_h[1] + 0.02
+    env.sim.reset(torch.tensor([1]), torch.cat([last, z])[None], torch.zeros(1), env.q0[None])
+    env.goal_idx[1] = G - 1
+    _, _, dones, extras = env.step(torch.zeros(N, 12))
+    assert dones[1] and extras["time_outs"][1]
+    assert env.terrain_levels[1] == 1                                            # EP curriculum: promoted
+    st = env.episode_stats()
+    assert st["goals_reached"][1] == G and st["fell"][1] == 0
+    # teleported past every obstacle of its tile: all count as cleared, none of the un-run worlds' do
+    assert st["obstacles_cleared"][1] == env.terrain.obstacle_value.shape[2]
+
+
+def test_tile_assignment():
+    cur = compose().env.curriculum
+    lv, col = assign_tiles(4, 3, 2, OmegaConf.merge(cur, {"enabled": False}), None, "cpu")
+    assert lv.tolist() == [0, 1, 2, 0] and col.tolist() == [0, 0, 0, 1]     # evaluation: the whole ladder first
+    lv, col = assign_tiles(400, 10, 4, cur, torch.Generator().manual_seed(0), "cpu")
+    assert lv.max() == cur.max_init_level and lv.min() == 0 and col.tolist()[:5] == [0, 1, 2, 3, 0]

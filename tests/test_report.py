@@ -1,0 +1,83 @@
+"""report.md + PNG plots from a synthetic record (written through TrialRecord, as a run would)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from codesign.record import TrialRecord
+from codesign.report import write_report
+
+REPO = Path(__file__).resolve().parents[1]
+NAMES = ["front_thigh", "front_shank", "hind_thigh", "hind_shank"]
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def _synthetic_run(run_dir: Path) -> None:
+    meta = {"task": "long_jump", "bounds": [0.6, 1.4], "method": "ours", "xi_names": NAMES,
+            "checkpoint": "/ckpt/model_6000.pt"}
+    fitness = [3.0, 7.5, None, 12.25, 6.0, 11.0, 9.0]  # trial 2 failed
+    with TrialRecord(run_dir, meta) as rec:
+        for i, f in enumerate(fitness):
+            xi = [0.6 + 0.1 * i, 1.0, 1.4 - 0.1 * i, 0.9 + 0.05 * i]
+            src = "sobol" if i < 3 else "bo"
+            rec.append({"type": "pending", "trial": i, "attempt": 0, "source": src, "xi": xi,
+                        "xi_unit": [(v - 0.6) / 0.8 for v in xi], "bo_s": 2.0 if src == "bo" else 0.0})
+            base = {"type": "trial", "trial": i, "attempt": 0, "source": src, "xi": xi, "iterations": 400,
+                    "finetune_s": 100.0, "evaluate_s": 10.0, "wall_s": 110.0}
+            if f is None:
+                rec.append({**base, "status": "failed", "fitness": None, "error": "RuntimeError: NaN in actor loss"})
+            else:
+                rec.append({**base, "status": "done", "fitness": f, "stderr": 0.25, "checkpoint": f"/run/{i}.pt"})
+        rec.append({"type": "pending", "trial": 7, "attempt": 0, "source": "bo", "xi": [1.0] * 4,
+                    "xi_unit": [0.5] * 4, "bo_s": 2.0})  # in flight when the run stopped
+
+
+def test_report_from_synthetic_record(tmp_path):
+    _synthetic_run(tmp_path)
+    before = (tmp_path / "trials.jsonl").read_bytes()
+    out = write_report(tmp_path)
+    text = out.read_text()
+    assert (tmp_path / "trials.jsonl").read_bytes() == before  # reports never touch the record
+    assert "long_jump" in text and "ours" in text
+    # best trial 3: ξ = [0.9, 1.0, 1.1, 1.05], fitness 12.25
+    assert "Trial 3 (bo): fitness **12.25 ± 0.25**" in text
+    assert "| 0.900 | 1.000 | 1.100 | 1.050 |" in text
+    top = [ln for ln in text.splitlines() if ln.startswith("| ") and ln.split("|")[1].strip().isdigit()]
+    assert [int(ln.split("|")[2]) for ln in top] == [3, 5, 6, 1, 4]  # top 5 by fitness, failed one excluded
+    # wall time: 7 trials × 100 s fine-tune, 7 × 10 s evaluate, 5 BO proposals (the in-flight one too) × 2 s
+    assert "| fine-tune | 11 min 40.0 s |" in text
+    assert "| evaluate | 1 min 10.0 s |" in text
+    assert "| BO (GP fit + qLogNEI) | 10.0 s |" in text
+    assert "NaN in actor loss" in text and "Interrupted" in text
+    for name in ("best_so_far.png", "xi_pairs.png"):
+        data = (tmp_path / name).read_bytes()
+        assert data.startswith(PNG_MAGIC) and len(data) > 10_000
+        assert f"({name})" in text
+
+
+def test_report_cli(tmp_path):
+    _synthetic_run(tmp_path)
+    r = subprocess.run([sys.executable, "-m", "codesign.report", str(tmp_path)], cwd=REPO, capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().endswith("report.md")
+    r = subprocess.run([sys.executable, "-m", "codesign.report", str(tmp_path / "nope")], cwd=REPO,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode != 0 and "does not exist" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("n_done", [0, 1])
+def test_report_with_almost_nothing(tmp_path, n_done):
+    with TrialRecord(tmp_path, {"task": "high_jump", "bounds": [0.6, 1.4], "method": "online_pcodp",
+                                "xi_names": NAMES}) as rec:
+        for i in range(n_done):
+            rec.append({"type": "trial", "trial": i, "attempt": 0, "source": "sobol", "xi": [1.0] * 4,
+                        "status": "done", "fitness": 1.0, "stderr": None})
+    text = write_report(tmp_path).read_text()
+    assert "high_jump" in text
+    assert ("No successful trial yet." in text) == (n_done == 0)
+    assert (tmp_path / "xi_pairs.png").exists() and (tmp_path / "best_so_far.png").exists()

@@ -1,0 +1,159 @@
+"""The heightfield has the gaps / platforms the metadata says, the height scan sees them, waypoints and curriculum."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from envs import terrain as T
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = {"terrain": {"num_rows": 3, "num_cols": 2, "border": 1.0}}
+
+
+def env_cfg(**over):
+    return OmegaConf.merge(OmegaConf.load(ROOT / "conf/env/default.yaml"), SMALL, over)
+
+
+def task_cfg(name):
+    return OmegaConf.load(ROOT / f"conf/task/{name}.yaml")
+
+
+@pytest.fixture(scope="module")
+def long_jump():
+    return T.generate(env_cfg().terrain, task_cfg("long_jump").terrain)
+
+
+@pytest.fixture(scope="module")
+def high_jump():
+    return T.generate(env_cfg().terrain, task_cfg("high_jump").terrain)
+
+
+def test_layout_and_origin(long_jump):
+    ter, tc = long_jump, env_cfg().terrain
+    ny, nx = ter.heights.shape
+    assert nx == round((3 * tc.tile_length + 2 * tc.border) / tc.resolution) + 1
+    assert ny == round((2 * tc.tile_width + 2 * tc.border) / tc.resolution) + 1
+    assert ter.origin_xy == (-tc.border, -tc.border)
+    assert ter.goals.shape == (3, 2, tc.num_obstacles + 2, 2)
+    # roughness is light: the start platform stays within the configured amplitude
+    x0, y = 0.5, ter.tile_width / 2
+    assert abs(ter.height_at(x0, y)) <= max(tc.roughness) + 1e-6
+
+
+def test_gaps_where_metadata_says(long_jump):
+    ter = long_jump
+    for i in range(ter.num_rows):
+        for j in range(ter.num_cols):
+            assert T.TILE_TYPES[ter.tile_type[i, j]] == "gap"
+            y = ter.goals[i, j, 0, 1]
+            for k in range(ter.obstacle_value.shape[2]):
+                xa, xb = ter.obstacle_x[i, j, k]
+                w, dep = ter.obstacle_value[i, j, k], ter.obstacle_depth[i, j, k]
+                assert xb - xa == pytest.approx(w)
+                assert 0.2 <= dep <= 1.0
+                mid = ter.height_at((xa + xb) / 2, y)
+                assert mid == pytest.approx(-dep, abs=0.03)            # pit floor (+ roughness)
+                assert abs(ter.height_at(xa - 0.15, y)) < 0.03           # take-off side
+                assert abs(ter.height_at(xb + 0.15, y)) < 0.03           # landing side
+                # the waypoint is over the gap
+                assert xa <= ter.goals[i, j, k + 1, 0] <= xb
+    # width ladder: grows along the tile and over levels, 1.2 m at the top
+    v = ter.obstacle_value[:, 0, :].ravel()
+    assert np.all(np.diff(v) >= -1e-9) and v.max() == pytest.approx(1.2)
+
+
+def test_platforms_where_metadata_says(high_jump):
+    ter = high_jump
+    i, j = 2, 1                                                        # top level
+    y = ter.goals[i, j, 0, 1]
+    for k in range(ter.obstacle_value.shape[2]):
+        xa, xb = ter.obstacle_x[i, j, k]
+        h = ter.obstacle_value[i, j, k]
+        assert h == pytest.approx(0.7)
+        assert ter.height_at((xa + xb) / 2, y) == pytest.approx(h, abs=0.03)
+        assert abs(ter.height_at(xa - 0.15, y)) < 0.03
+        assert ter.edge_mask[round((y - ter.origin_xy[1]) / ter.resolution),
+                             round((xa - ter.origin_xy[0]) / ter.resolution)]
+    # the flat middle of the box top is not an edge
+    xa, xb = ter.obstacle_x[i, j, 0]
+    assert not ter.edge_mask[round((y - ter.origin_xy[1]) / ter.resolution),
+                             round(((xa + xb) / 2 - ter.origin_xy[0]) / ter.resolution)]
+
+
+def test_edge_mask_is_five_cm_wide():
+    h = np.zeros((5, 20))
+    h[:, 10:] = 0.5                                                   # one step between columns 9 and 10
+    m = T.edge_mask(h, 0.1, 1)
+    assert m[2].nonzero()[0].tolist() == [8, 9, 10, 11]
+
+
+def test_height_scan_sees_gap_and_platform(long_jump, high_jump):
+    cfg = env_cfg()
+    pts = T.scan_grid(cfg.scan, "cpu")
+    assert pts.shape == (132, 2)
+    assert pts[:, 0].min().item() == pytest.approx(-0.45) and pts[:, 0].max().item() == pytest.approx(1.2)
+    for ter, sign in ((long_jump, -1.0), (high_jump, 1.0)):
+        s = T.HeightSampler(ter, "cpu")
+        i, j, k = 2, 0, 0
+        xa, xb = ter.obstacle_x[i, j, k]
+        y = ter.goals[i, j, 0, 1]
+        # base 0.6 m before the obstacle, facing +x: points at x >= 0.6 + margin see it, points behind see flat
+        base = torch.tensor([[xa - 0.6, y, 0.3]])
+        h = s.scan(base, torch.zeros(1), pts).view(12, 11)
+        xs = pts.view(12, 11, 2)[:, 0, 0]
+        ahead = (xs > 0.65) & (xs < 0.6 + (xb - xa) - 0.05)
+        expect = 0.5 * ter.obstacle_value[i, j, k] if sign > 0 else 0.15      # platform top / pit floor (>= 0.2 deep)
+        assert torch.all(sign * h[ahead] > expect)
+        assert torch.all(h[xs < 0.5].abs() < 0.03)
+        # turned around (yaw = pi) the same base sees flat ground ahead
+        h2 = s.scan(base, torch.full((1,), torch.pi), pts).view(12, 11)
+        assert torch.all(h2[xs > 0].abs() < 0.03)
+
+
+def test_bilinear_matches_numpy_vertices(high_jump):
+    ter = high_jump
+    s = T.HeightSampler(ter, "cpu")
+    r, c = 37, 411
+    x = ter.origin_xy[0] + c * ter.resolution
+    y = ter.origin_xy[1] + r * ter.resolution
+    xy = torch.tensor([[x, y], [x + ter.resolution / 2, y]], dtype=torch.float32)
+    got = s.heights(xy)
+    assert got[0].item() == pytest.approx(float(ter.heights[r, c]), abs=1e-4)
+    assert got[1].item() == pytest.approx(float(ter.heights[r, c] + ter.heights[r, c + 1]) / 2, abs=1e-4)
+
+
+def test_waypoints_ordered_in_tile(long_jump):
+    ter = long_jump
+    for i in range(ter.num_rows):
+        g = ter.goals[i, 0]
+        assert np.all(np.diff(g[:, 0]) > 0)
+        assert i * ter.tile_length < g[0, 0] and g[-1, 0] < (i + 1) * ter.tile_length
+        assert np.all(np.abs(g[:, 1] - ter.tile_width / 2) <= 0.4 + 1e-9)
+        assert ter.spawn_xy[i, 0, 0] < g[0, 0]
+
+
+def test_parkour_mixes_types_and_stairs_return_to_ground():
+    cfg = env_cfg(terrain={"num_cols": 10})
+    ter = T.generate(cfg.terrain, task_cfg("parkour").terrain)
+    names = {T.TILE_TYPES[t] for t in ter.tile_type[0]}
+    assert names == {"gap", "platform", "hurdle", "step", "flat"}
+    j = [T.TILE_TYPES[t] for t in ter.tile_type[0]].index("step")
+    y = ter.tile_width * (j + 0.5)
+    top = ter.height_at(ter.goals[2, j, 3, 0], y)                     # third tread: 3 risers up
+    assert top == pytest.approx(3 * ter.obstacle_value[2, j, 0], abs=0.03)
+    assert abs(ter.height_at(ter.goals[2, j, -1, 0], y)) < 0.03          # back down at the end
+
+
+def test_curriculum_promote_demote_saturate():
+    cur = env_cfg().curriculum
+    lv = torch.tensor([0, 1, 2, 2, 1])
+    dist = torch.tensor([20.0, 1.0, 20.0, 5.0, 6.0])
+    v = torch.full((5,), 1.0)                           # target = 20 m: promote > 16, demote < 8
+    allg = torch.tensor([False, False, False, False, True])
+    new = T.update_levels(lv, dist, v, 20.0, allg, cur, num_rows=3)
+    assert new.tolist() == [1, 0, 2, 1, 2]             # up, down, saturated at top, down, up (all goals)
+    rnd = T.update_levels(lv, dist, v, 20.0, allg, OmegaConf.merge(cur, {"top": "random"}), num_rows=3)
+    assert 0 <= rnd[2].item() < 3
