@@ -46,7 +46,7 @@ report: install
 	$(VPY) -m codesign.report $(ARGS)
 
 bench: install
-	$(VPY) -m envs.bench $(ARGS)
+	$(VPY) -m parkour.bench $(ARGS)
 
 stand: install
 	$(VPY) -m envs.stand $(ARGS)

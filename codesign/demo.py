@@ -70,16 +70,16 @@ def main(argv: list[str] | None = None) -> int:
             pcfg = api.load_config("pretrain", list(demo.pretrain_overrides) + [f"seed={base.seed}"])
             ckpt = api.pretrain(pcfg, root / "pretrain")["checkpoint"]
             print(f"[demo] pretrain done in {time.perf_counter() - t0:.0f} s: {ckpt}", flush=True)
-        cfg = compose_config("codesign", ["codesign=demo", "experiment=smoke",
-                                          f"runner.max_iterations={int(demo.finetune_iterations)}",
-                                          f"env.num_envs={int(demo.num_envs)}", *extra, *overrides,
-                                          f"checkpoint={ckpt}", f"run_dir={root / 'codesign'}"])
+        cd_overrides = ["codesign=demo", "experiment=smoke", f"runner.max_iterations={int(demo.finetune_iterations)}",
+                        f"env.num_envs={int(demo.num_envs)}", *extra, *overrides, f"checkpoint={ckpt}",
+                        f"run_dir={root / 'codesign'}"]
+        cfg = compose_config("codesign", cd_overrides)
         print(f"[demo] 2/3 co-design: {cfg.codesign.n_trials} trials on task={cfg.task.name} "
               f"({cfg.codesign.n_init} Sobol, then qLogNEI), {cfg.runner.max_iterations} fine-tune iterations "
               f"x {cfg.env.num_envs} robots each", flush=True)
         from codesign.run import run_codesign
 
-        run_dir = run_codesign(cfg)
+        run_dir = run_codesign(cfg, overrides=cd_overrides)  # resumable: python -m codesign.run run_dir=...
     except CodesignError as e:
         print(f"codesign.demo: error: {e}", file=sys.stderr)
         return 2

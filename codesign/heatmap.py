@@ -99,8 +99,7 @@ def write_outputs(out_dir: Path, title: str | None = None) -> tuple[Path, Path]:
     fig, ax = plt.subplots(figsize=(7.5, 6.2), layout="constrained")
     step = front[1] - front[0]
     ext = (front[0] - step / 2, front[-1] + step / 2, hind[0] - step / 2, hind[-1] + step / 2)
-    cmap = matplotlib.colormaps["viridis"].copy()
-    cmap.set_bad("lightgrey")
+    cmap = matplotlib.colormaps["viridis"].with_extremes(bad="lightgrey")  # failed / missing cells
     im = ax.imshow(np.ma.masked_invalid(m), origin="lower", extent=ext, cmap=cmap, aspect="equal")
     finite = m[np.isfinite(m)]
     mid = float(np.mean([finite.min(), finite.max()])) if finite.size else 0.0

@@ -13,17 +13,21 @@ Examples::
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 from typing import Callable
 
 import hydra
+from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
 from codesign.fitness import METHODS, ParkourFitness
 from codesign.loop import CodesignLoop, LoopSettings
 from codesign.record import TrialRecord
 from codesign.space import CodesignError, SearchSpace
+
+OVERRIDES_NAME = "overrides.json"
 
 
 def task_name(cfg: DictConfig) -> str:
@@ -80,8 +84,10 @@ def _save_config(cfg: DictConfig, run_dir: Path) -> None:
     OmegaConf.save(cfg, path)
 
 
-def run_codesign(cfg: DictConfig, fitness: Callable | None = None, log: Callable[[str], None] = print) -> Path:
-    """The whole job; ``fitness`` overrides the real fine-tune+evaluate (tests, demos with a synthetic objective)."""
+def run_codesign(cfg: DictConfig, fitness: Callable | None = None, log: Callable[[str], None] = print,
+                 overrides: list[str] | None = None) -> Path:
+    """The whole job; ``fitness`` overrides the real fine-tune+evaluate (tests, demos with a synthetic objective).
+    ``overrides`` (the command line) are saved with a new run so that a bare resume can recompose the same config."""
     space, meta, settings, checkpoint = prepare(cfg)
     cd = cfg.codesign
     run_dir = Path(str(cfg.run_dir)).expanduser().resolve()
@@ -93,6 +99,8 @@ def run_codesign(cfg: DictConfig, fitness: Callable | None = None, log: Callable
             log(f"[codesign] WARNING: the record's trials used checkpoint {record.meta.get('checkpoint')}, "
                 f"this session uses {meta['checkpoint']}")
         _save_config(cfg, run_dir)
+        if overrides is not None and not (run_dir / OVERRIDES_NAME).exists():
+            (run_dir / OVERRIDES_NAME).write_text(json.dumps(list(overrides)))
         log(f"[codesign] task={meta['task']} method={meta['method']} bounds={meta['bounds']} run_dir={run_dir}")
         bo_cfg = OmegaConf.to_container(cd.bo, resolve=True) if cd.get("bo") else {}
         CodesignLoop(record, space, fitness, settings, bo_cfg, log=log).run()
@@ -104,10 +112,25 @@ def run_codesign(cfg: DictConfig, fitness: Callable | None = None, log: Callable
     return run_dir
 
 
+def resume_config(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, list[str]]:
+    """In a run dir made by an earlier session, recompose with that session's command line first and this one's
+    after it: ``python -m codesign.run run_dir=D`` then continues D as it was started (same task, checkpoint, ...)."""
+    saved_path = Path(str(cfg.run_dir)).expanduser() / OVERRIDES_NAME
+    if not cfg.get("resume", True) or not saved_path.is_file():
+        return cfg, overrides
+    saved = json.loads(saved_path.read_text())
+    from codesign.config import compose_config
+
+    print(f"[codesign] resuming {saved_path.parent} with its saved overrides {saved} + {overrides}")
+    return compose_config("codesign", [*saved, *overrides]), overrides
+
+
 @hydra.main(version_base=None, config_path="../conf", config_name="codesign")
 def main(cfg: DictConfig) -> None:
     try:
-        run_codesign(cfg)
+        overrides = list(HydraConfig.get().overrides.task)
+        cfg, overrides = resume_config(cfg, overrides)
+        run_codesign(cfg, overrides=overrides)
     except CodesignError as e:
         print(f"codesign: error: {e}", file=sys.stderr)
         sys.exit(2)

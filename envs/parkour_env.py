@@ -76,7 +76,9 @@ class _Plain(dict):
     """A config group as plain nested dicts with attribute access: DictConfig lookups cost microseconds each, and
     the step reads a few dozen settings."""
 
-    __getattr__ = dict.__getitem__
+    def __init__(self, d):
+        super().__init__(d)
+        self.__dict__ = self  # keys are attributes: a plain instance-dict lookup
 
     @classmethod
     def of(cls, node):

@@ -2,8 +2,8 @@
 # Composed as codesign=demo experiment=smoke: few robots, small networks, short episodes.
 defaults:
   - default
-n_trials: 6                   # 3 Sobol + 3 qLogNEI trials
-n_init: 3
+n_trials: 10                  # 4 Sobol + 6 qLogNEI trials
+n_init: 4
 q: 1
 bo:
   num_restarts: 4
@@ -11,10 +11,10 @@ bo:
   mc_samples: 64
 evaluate:
   env:
-    num_envs: 8               # robots in each fitness evaluation
+    num_envs: 16              # robots in each fitness evaluation
 demo:
   out_root: runs/demo         # each demo run gets <out_root>/<timestamp>/{pretrain,codesign}
-  finetune_iterations: 5      # per candidate (paper: 400)
+  finetune_iterations: 10     # per candidate (paper: 400)
   num_envs: 4                 # robots per fine-tune
   # Short smoke pretrain (skipped when checkpoints/ ships a *.pt): the generalist every candidate starts from.
-  pretrain_overrides: [experiment=smoke, runner.max_iterations=10]
+  pretrain_overrides: [experiment=smoke, runner.max_iterations=30]
