@@ -140,6 +140,8 @@ def run_heatmap(cfg: DictConfig, fitness: Callable | None = None, log: Callable[
                                  timeout_s=hm.get("candidate_timeout_s"))
     n_cells = len(values) ** 2
     workers = int(hm.get("workers", 1))
+    if workers > 1 and str(hm.get("candidate_mode", "inprocess")) != "subprocess":
+        raise CodesignError("heatmap.workers > 1 needs heatmap.candidate_mode=subprocess")
     with TrialRecord(out_dir, meta, resume=bool(cfg.get("resume", True)), identity_keys=IDENTITY) as record:
         log(f"[heatmap] {n_cells} cells, task={meta['task']} policy={checkpoint} "
             f"({'fine-tuned per cell' if finetune else 'as is'}) -> {out_dir}")

@@ -145,7 +145,13 @@ class CodesignLoop:
             source = "sobol"
         else:
             k = min(self.s.q, remaining)
-            u = bo.propose(x, y, stderr, k, self.bo_cfg, seed=self.s.seed * 100003 + next_id)
+            failed = None
+            if self.bo_cfg.get("failed_as_pending", True):
+                # Failed ξ have no fitness for the GP, but as "pending" points qLogNEI counts them as already
+                # covered, so it does not propose the same crashing morphology again and again.
+                failed = np.array([self.space.to_unit(t["xi"]) for t in self.record.finished()
+                                   if t["status"] == "failed"]).reshape(-1, self.space.dim)
+            u = bo.propose(x, y, stderr, k, self.bo_cfg, seed=self.s.seed * 100003 + next_id, pending=failed)
             source = "bo"
         return u, source, time.perf_counter() - t0
 

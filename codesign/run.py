@@ -68,6 +68,9 @@ def prepare(cfg: DictConfig):
     space = SearchSpace.from_bounds(cfg.morphology.bounds, limits=cd.get("limits") or (0.6, 1.4))
     settings = LoopSettings(n_trials=int(cd.n_trials), n_init=int(cd.n_init), q=int(cd.q),
                             workers=int(cd.get("workers", 1)), seed=int(cfg.get("seed", 0))).check()
+    if settings.workers > 1 and str(cd.get("candidate_mode", "inprocess")) != "subprocess":
+        # two fine-tunes in one process would share torch / Warp state across threads
+        raise CodesignError("codesign.workers > 1 needs codesign.candidate_mode=subprocess")
     checkpoint = resolve_checkpoint(cfg, method)
     meta = {"task": task_name(cfg), "bounds": space.bounds, "method": method, "xi_names": list(space.names),
             "checkpoint": checkpoint, "seed": settings.seed, "n_init": settings.n_init, "q": settings.q}

@@ -14,6 +14,7 @@ defaults:
 job: evaluate
 device: cpu
 seed: 1
+torch_threads: null          # CPU threads for torch; null = torch default (experiment=smoke: 1)
 checkpoint: ???
 resume: false
 

@@ -15,6 +15,7 @@ defaults:
 job: finetune
 device: cpu
 seed: 1
+torch_threads: null          # CPU threads for torch; null = torch default (experiment=smoke: 1)
 checkpoint: ???               # path to a pretrained model_<it>.pt, or null for standard training
 resume: false
 

@@ -15,6 +15,7 @@ defaults:
 job: pretrain
 device: cpu                   # cpu | cuda:0
 seed: 1
+torch_threads: null          # CPU threads for torch; null = torch default (experiment=smoke: 1)
 checkpoint: null              # optional warm start (actor + critic, fresh optimizer)
 resume: false                 # continue the run in hydra.run.dir from its last model_<it>.pt
 

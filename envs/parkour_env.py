@@ -3,11 +3,14 @@
 Policy step (50 Hz): a -> clip(+-clip_actions) -> joint targets q_default + action_scale a -> QuadrupedSim.step
 (4 x 5 ms PD substeps) -> waypoints -> rewards -> terminations -> episode bookkeeping, curriculum and resets of the
 done worlds -> pushes -> observations.  Everything stays on the device; the only host sync per step is the
-`nonzero()` that lists the done worlds for the reset.
+`nonzero()` that lists the done worlds for QuadrupedSim.reset.  The two static-shape phases around it (post-physics:
+goals, rewards, terminations, episode statistics, curriculum, per-env reset bookkeeping, all masked by `dones`; and
+observations) update persistent buffers in place, so on CUDA each is replayed as one captured torch CUDA graph
+(env.cuda_graph) instead of a few hundred kernel launches.
 
 Observation groups (fresh tensors every call, rsl-rl keeps references):
   policy = [x_t (48), m_t (132), h_t (10 x 48)]             -> 660
-  critic = policy + [e'_t base lin vel (3), e_t (21)]        -> 684   (e_t holds ξ - 1 at columns PRIV_XI of e_t)
+  critic = policy + [e'_t base lin vel (3), e_t (21)]        -> 684   (e_t = [added mass, CoM 3, ξ - 1 (4), friction, motor strength - 1 (12)])
 Morphology (cfg.morphology.xi / cfg.dr.mode): a fixed ξ for all worlds if morphology.xi is set; else spatial
 (each world ξ ~ U(bounds)), none (nominal), temporal (all worlds the first of the 81-grid; switch with set_morphology).
 """
@@ -15,6 +18,7 @@ Morphology (cfg.morphology.xi / cfg.dr.mode): a fixed ξ for all worlds if morph
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import torch
@@ -73,8 +77,8 @@ def _standing_height(xi: np.ndarray) -> np.ndarray:
 
 
 class _Plain(dict):
-    """A config group as plain nested dicts with attribute access: DictConfig lookups cost microseconds each, and
-    the step reads a few dozen settings."""
+    """A config group as plain nested dicts with attribute access: a DictConfig lookup costs ~30 us, and the step
+    reads a few dozen settings."""
 
     def __init__(self, d):
         super().__init__(d)
@@ -113,23 +117,27 @@ class ParkourEnv(VecEnv):
         self.num_goals = ter.num_goals
         self.curriculum = bool(ec.curriculum.enabled)
         ids = torch.arange(n, device=self.device)
+        self._arange = ids
         self.terrain_levels, self.terrain_cols = assign_tiles(n, ter.num_rows, ter.num_cols, ec.curriculum,
                                                               self._gen, self.device)
 
         # morphology and the simulation
         xi = initial_xi(cfg, n, self._rng)
         self._stand_h = torch.as_tensor(_standing_height(xi), **f32)
-        spawn = self._spawn_pos(ids)
+        spawn = self._spawn_pos()
         self.sim = QuadrupedSim(xi, cfg=cfg.sim, device=str(device), heights=ter.heights,
                                 resolution=ter.resolution, origin_xy=ter.origin_xy,
                                 spawn_pos=spawn.cpu().numpy(), eta=OmegaConf.to_container(cfg.morphology.eta))
         self.dt = self.step_dt = self.sim.policy_dt
         self.max_episode_length = int(math.ceil(float(ec.episode_length_s) / self.dt))
-        self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=self.device)
+        self._episode_length = torch.zeros(n, dtype=torch.long, device=self.device)
         self.q0 = self.sim.default_joint_pos.clone()
         self.hip_idx = torch.tensor(HIP_IDX, device=self.device)
         self.action_scale = float(ec.action_scale)
         self.clip_actions = float(ec.clip_actions)
+        v = tk.get("v_cmd") or ec.commands.v_cmd
+        self._v_range = (float(v[0]), float(v[1]))
+        self._yaw_range = float(ec.spawn.yaw_range)
 
         # reward configuration
         rc = ec.rewards
@@ -145,22 +153,33 @@ class ParkourEnv(VecEnv):
         self.push_interval = int(round(float(dr.push.interval_s) / self.dt)) if bool(dr.push.enabled) else 0
         self.common_step_counter = 0
 
-        # buffers
+        # persistent buffers (updated in place: the captured graphs read and write these addresses)
         z = lambda *s: torch.zeros(*s, device=self.device)  # noqa: E731
         self.actions, self.last_actions = z(n, 12), z(n, 12)
         self.last_joint_vel, self.last_torques = z(n, 12), z(n, 12)
+        self._targets = z(n, 12)
         self.v_cmd = z(n)
         self.goal_idx = torch.zeros(n, dtype=torch.long, device=self.device)
         self.env_goals = z(n, self.num_goals, 2)
-        self.env_spawn = z(n, 2)
+        self.env_spawn = z(n, 3)
         self.max_x = z(n)
         self.ep_return = z(n)
+        self._rew, self._spawn_yaw, self._rand_v, self._rand_level = z(n), z(n), z(n), torch.zeros_like(ids)
+        self._dones = torch.zeros(n, dtype=torch.bool, device=self.device)
+        self._terminated, self._time_out, self._obs_mask = (torch.zeros_like(self._dones) for _ in range(3))
+        self._log_vec = z(len(self.episode_sums) + 4)                         # per-step means over done envs
+        self._log_keys = ["rew_" + k for k in self.episode_sums] + ["terrain_level", "goal_fraction", "fell",
+                                                                     "episodes_done"]
         H = int(ec.observations.history_len)
         self.history = z(n, H, O.PROPRIO_DIM)
-        self.reset_eval_stats()
+        self._stats_first = {k: z(n) for k in STAT_KEYS}
+        self._stats_sum = {k: z(n) for k in STAT_KEYS}
+        self._stats_count = torch.zeros(n, dtype=torch.long, device=self.device)
         self.extras = {}
-        self._reset_idx(ids, new_levels=False)
-        self._obs = self._compute_obs(torch.ones(n, dtype=torch.bool, device=self.device))
+        self._graphs = {}
+        self._use_graphs = self.device.type == "cuda" and bool(ec.get("cuda_graph", True))
+        self._obs = self._obs_fn()                                           # allocates the obs buffers
+        self.reset()
 
     # ----------------------------------------------------------------------------------------------------------------
     # properties used by training / evaluation
@@ -173,12 +192,22 @@ class ParkourEnv(VecEnv):
         return self
 
     @property
+    def episode_length_buf(self) -> torch.Tensor:
+        return self._episode_length
+
+    @episode_length_buf.setter
+    def episode_length_buf(self, value: torch.Tensor) -> None:
+        # rsl-rl's learn(init_at_random_ep_len=True) assigns a new tensor: keep the buffer the graphs captured
+        self._episode_length.copy_(torch.as_tensor(value, device=self.device))
+
+    @property
     def num_obs(self) -> dict:
         return {k: v.shape[1] for k, v in self._obs.items()}
 
-    def _spawn_pos(self, ids):
-        xy = self.tile_spawn[self.terrain_levels[ids], self.terrain_cols[ids]]
-        z = self.sampler.heights(xy) + self._stand_h[ids] + float(self._env.spawn.height_margin)
+    def _spawn_pos(self):
+        """(N, 3) spawn point of every env on its current tile, at its ξ's standing height above the terrain."""
+        xy = self.tile_spawn[self.terrain_levels, self.terrain_cols]
+        z = self.sampler.heights(xy) + self._stand_h + float(self._env.spawn.height_margin)
         return torch.cat([xy, z[:, None]], dim=-1)
 
     def _uniform(self, lo_hi, *shape):
@@ -191,22 +220,47 @@ class ParkourEnv(VecEnv):
                               com_offset=self._uniform(p.com_offset, k, 3),
                               motor_strength=self._uniform(p.motor_strength, k, 12))
 
+    def _run(self, name: str, fn):
+        """fn() eagerly, or (CUDA) replay its captured graph. The first call runs fn for real (warm-up, this step's
+        result), then captures it; fn only touches persistent buffers, so later replays are the same computation."""
+        if not self._use_graphs:
+            return fn()
+        g = self._graphs.get(name)
+        if g is not None:
+            g.replay()
+            return None
+        torch.cuda.synchronize(self.device)
+        side = torch.cuda.Stream(self.device)
+        side.wait_stream(torch.cuda.current_stream(self.device))
+        with torch.cuda.stream(side):
+            fn()                                            # the real computation of this call
+        torch.cuda.current_stream(self.device).wait_stream(side)
+        torch.cuda.synchronize(self.device)
+        g = torch.cuda.CUDAGraph()
+        try:
+            with torch.cuda.graph(g):                       # records only: state is not advanced twice
+                fn()
+        except Exception as err:  # noqa: BLE001 - keep training, eagerly, but say so
+            warnings.warn(f"CUDA graph capture of '{name}' failed ({type(err).__name__}: {err}); running eagerly")
+            self._use_graphs = False
+            return None
+        self._graphs[name] = g
+        return None
+
     # ----------------------------------------------------------------------------------------------------------------
     def set_morphology(self, xi, env_ids=None) -> TensorDict:
         """Give worlds env_ids (default all) the legs xi ((4,) or (k, 4)) in place, then reset those worlds (the sim
         keeps base poses, so they must be re-spawned at the new standing height). Returns fresh observations."""
-        ids = torch.arange(self.num_envs, device=self.device) if env_ids is None else \
+        ids = self._arange if env_ids is None else \
             torch.as_tensor(env_ids, device=self.device, dtype=torch.long).reshape(-1)
         xi = np.array(np.broadcast_to(np.asarray(xi.cpu() if torch.is_tensor(xi) else xi, dtype=np.float64),
                                       (len(ids), 4)))
         xi = morph.validate_xi_batch(xi, morph.validate_bounds(self.cfg.morphology.bounds))
         self.sim.set_morphology(xi, ids)
         self._stand_h[ids] = torch.as_tensor(_standing_height(xi), dtype=torch.float32, device=self.device)
-        self._reset_idx(ids, new_levels=False)
         mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
         mask[ids] = True
-        self._obs = self._compute_obs(mask)
-        return self.get_observations()
+        return self._reset_mask(mask)
 
     def resample_morphology(self, env_ids=None) -> TensorDict:
         """Spatial-DR on request: new ξ ~ U(bounds) for worlds env_ids (default all), in place; returns observations."""
@@ -215,10 +269,15 @@ class ParkourEnv(VecEnv):
         return self.set_morphology(self._rng.uniform(lo, hi, size=(k, 4)), env_ids)
 
     def reset(self) -> TensorDict:
-        """Reset every world (new episode everywhere) and return the observations."""
-        ids = torch.arange(self.num_envs, device=self.device)
-        self._reset_idx(ids, new_levels=False)
-        self._obs = self._compute_obs(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))
+        """Reset every world (new episode everywhere, no statistics recorded) and return the observations."""
+        return self._reset_mask(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))
+
+    def _reset_mask(self, mask):
+        self._draw_reset_randoms()
+        self._begin_episodes(mask)
+        self._sim_reset(mask.nonzero(as_tuple=False).squeeze(-1))
+        self._obs_mask.copy_(mask)
+        self._run("obs", self._obs_fn)
         return self.get_observations()
 
     def get_observations(self) -> TensorDict:
@@ -228,36 +287,68 @@ class ParkourEnv(VecEnv):
     # ----------------------------------------------------------------------------------------------------------------
     def step(self, actions: torch.Tensor):
         a = actions.to(self.device).clamp(-self.clip_actions, self.clip_actions)
-        self.last_actions = self.actions
-        self.actions = a.clone()
-        self.last_joint_vel = self.sim.joint_vel.clone()
-        self.last_torques = self.sim.torques.clone()
-        self.sim.step(self.q0 + self.action_scale * a)
-        self.episode_length_buf += 1
+        self.last_actions.copy_(self.actions)
+        self.actions.copy_(a)
+        self.last_joint_vel.copy_(self.sim.joint_vel)
+        self.last_torques.copy_(self.sim.torques)
+        torch.add(self.q0, a, alpha=self.action_scale, out=self._targets)
+        self.sim.step(self._targets)
         self.common_step_counter += 1
+        self._draw_reset_randoms()
+        self._run("post", self._post_physics)          # rewards ... per-env reset bookkeeping, masked by dones
+        ids = self._dones.nonzero(as_tuple=False).squeeze(-1)   # the one host sync per step
+        log = {}
+        if ids.numel() > 0:
+            self._sim_reset(ids)
+            if bool(self._dr.physical.resample_on_reset):
+                self._apply_dynamics_dr(ids)
+            vec = self._log_vec.clone()
+            log = {k: vec[i] for i, k in enumerate(self._log_keys)}
+        if self.push_interval and self.common_step_counter % self.push_interval == 0:
+            mv = float(self._dr.push.max_vel)
+            self.sim.push(None, self._uniform((-mv, mv), self.num_envs, 2))
+        self._obs_mask.copy_(self._dones)
+        self._run("obs", self._obs_fn)
+        self.extras = {"time_outs": self._time_out.clone(), "log": log}
+        return self.get_observations(), self._rew.clone(), self._dones.clone(), self.extras
 
+    def _draw_reset_randoms(self):
+        """Random draws of the next resets, outside the graphs (a few kernels): command speed, spawn yaw, and the
+        random level of EP's beyond-the-top rule."""
+        lo, hi = self._v_range
+        torch.rand(self.num_envs, out=self._rand_v, generator=self._gen)
+        self._rand_v.mul_(hi - lo).add_(lo)
+        if self._yaw_range > 0:
+            torch.rand(self.num_envs, out=self._spawn_yaw, generator=self._gen)
+            self._spawn_yaw.mul_(2 * self._yaw_range).sub_(self._yaw_range)
+        if self.curriculum and str(self._env.curriculum.top) == "random":
+            self._rand_level.random_(0, self.terrain.num_rows, generator=self._gen)
+
+    def _sim_reset(self, ids):
+        k = len(ids)
+        if k:
+            self.sim.reset(ids, self.env_spawn[ids], self._spawn_yaw[ids], self.q0.expand(k, -1))
+
+    # ----------------------------------------------------------------------------------------------------------------
+    # phase 1 (static shapes): after the physics step, before the resets
+    def _post_physics(self):
+        self._episode_length.add_(1)
         st = self._state()
         self._update_goals(st)
         rew, terms = self._rewards(st)
         terminated, time_out = self._terminations(st)
         dones = terminated | time_out
-        self.ep_return += rew
+        self._rew.copy_(rew)
+        self._terminated.copy_(terminated)
+        self._time_out.copy_(time_out)
+        self._dones.copy_(dones)
+        self.ep_return.add_(rew)
         for k, v in terms.items():
-            self.episode_sums[k] += v
-        self.max_x = torch.maximum(self.max_x, st["pos"][:, 0])
+            self.episode_sums[k].add_(v)
+        torch.maximum(self.max_x, st["pos"][:, 0], out=self.max_x)
+        self._end_episodes(dones, terminated, st)
+        self._begin_episodes(dones)
 
-        self.extras = {"time_outs": time_out.clone(), "log": {}}
-        ids = dones.nonzero(as_tuple=False).squeeze(-1)     # the one host sync per step
-        if ids.numel() > 0:
-            self._end_episodes(ids, terminated)
-            self._reset_idx(ids, new_levels=self.curriculum)
-        if self.push_interval and self.common_step_counter % self.push_interval == 0:
-            mv = float(self._dr.push.max_vel)
-            self.sim.push(None, self._uniform((-mv, mv), self.num_envs, 2))
-        self._obs = self._compute_obs(dones)
-        return self.get_observations(), rew, dones.clone(), self.extras
-
-    # ----------------------------------------------------------------------------------------------------------------
     def _state(self) -> dict:
         s = self.sim
         quat = s.base_quat.clone()
@@ -270,28 +361,35 @@ class ParkourEnv(VecEnv):
                     gravity_b=O.projected_gravity(quat), foot_force=fc,
                     contact=fc.norm(dim=-1) > float(self._env.observations.contact_threshold))
 
-    def _goal_geometry(self, pos_xy):
+    def _goal_geometry(self):
         """(current, next) waypoint xy of every env (N, 2); after the last one both stay on the last."""
-        ar = torch.arange(self.num_envs, device=self.device)
         G = self.num_goals
-        cur = self.env_goals[ar, self.goal_idx.clamp(max=G - 1)]
-        nxt = self.env_goals[ar, (self.goal_idx + 1).clamp(max=G - 1)]
+        cur = self.env_goals[self._arange, self.goal_idx.clamp(max=G - 1)]
+        nxt = self.env_goals[self._arange, (self.goal_idx + 1).clamp(max=G - 1)]
         return cur, nxt
 
+    def _goal_yaws(self, st):
+        """Current goal, heading to it (target yaw) and heading to the next one (EP's next_target_yaw)."""
+        cur, nxt = self._goal_geometry()
+        rel, rel_n = cur - st["pos"][:, :2], nxt - st["pos"][:, :2]
+        st["goal_xy"] = cur
+        st["target_yaw"] = torch.atan2(rel[:, 1], rel[:, 0])
+        st["next_target_yaw"] = torch.atan2(rel_n[:, 1], rel_n[:, 0])
+
     def _update_goals(self, st):
-        cur, _ = self._goal_geometry(st["pos"][:, :2])
+        cur, _ = self._goal_geometry()
         reached = (cur - st["pos"][:, :2]).norm(dim=-1) < float(self._env.goals.reach_threshold)
-        self.goal_idx = torch.where(reached & (self.goal_idx < self.num_goals), self.goal_idx + 1, self.goal_idx)
+        self.goal_idx.add_((reached & (self.goal_idx < self.num_goals)).long())
         self._goal_yaws(st)
 
     def _rewards(self, st):
         rc = self._env.rewards
         s, dt = self.sim, self.dt
         on_edge = self.sampler.on_edge(s.foot_pos[..., :2])
-        clear = R.clearance(st["contact"], on_edge) * (self.terrain_levels > int(rc.clearance_above_level)).float()
         fn = {
             "goal_tracking": lambda: R.goal_tracking(st["lin_vel_w"], st["pos"][:, :2], st["goal_xy"], self.v_cmd),
-            "clearance": lambda: clear,
+            "clearance": lambda: R.clearance(st["contact"], on_edge)
+            * (self.terrain_levels > int(rc.clearance_above_level)).float(),
             "yaw_tracking": lambda: R.yaw_tracking(st["yaw"], st["target_yaw"]),
             "lin_vel_z": lambda: R.lin_vel_z(st["lin_vel_b"]),
             "ang_vel_xy": lambda: R.ang_vel_xy(st["ang_vel_b"]),
@@ -316,72 +414,71 @@ class ParkourEnv(VecEnv):
         term |= st["pos"][:, 2] < float(tc.min_base_z)
         term |= st["pos"][:, 2] - h < float(tc.min_height_above_terrain)
         term |= ~torch.isfinite(st["pos"]).all(-1)
-        time_out = (self.episode_length_buf >= self.max_episode_length) | (self.goal_idx >= self.num_goals)
+        time_out = (self._episode_length >= self.max_episode_length) | (self.goal_idx >= self.num_goals)
         return term, time_out & ~term                      # a fall on the last step is a fall, not a time-out
 
     # ----------------------------------------------------------------------------------------------------------------
-    def _episode_values(self, ids, terminated):
-        lv, col = self.terrain_levels[ids], self.terrain_cols[ids]
-        passed = self.max_x[ids, None] > self.tile_obs_end[lv, col]              # (k, K) past the far edge
-        val = self.tile_value[lv, col] * passed
+    def _episode_values(self, terminated):
+        """Statistics of the current episode of every env (N,) (read where it ends)."""
+        lv, col = self.terrain_levels, self.terrain_cols
+        passed = self.max_x[:, None] > self.tile_obs_end[lv, col]              # (N, K) past the far edge
+        best = (self.tile_value[lv, col] * passed).max(dim=-1).values
         ttype = self.tile_type[lv, col]
-        best = val.max(dim=-1).values
         return {
-            "return": self.ep_return[ids],
-            "goals_reached": self.goal_idx[ids].float(),
-            "goal_fraction": self.goal_idx[ids].float() / self.num_goals,
-            "fell": terminated[ids].float(),
-            "length": self.episode_length_buf[ids].float(),
+            "return": self.ep_return,
+            "goals_reached": self.goal_idx.float(),
+            "goal_fraction": self.goal_idx.float() / self.num_goals,
+            "fell": terminated.float(),
+            "length": self._episode_length.float(),
             "max_gap_cleared": best * (ttype == T.TYPE_ID["gap"]),
             "max_platform_cleared": best * (ttype == T.TYPE_ID["platform"]),
             "obstacles_cleared": passed.float().sum(-1),
             "level": lv.float(),
         }
 
-    def _end_episodes(self, ids, terminated):
-        vals = self._episode_values(ids, terminated)
-        first = self._stats_count[ids] == 0
+    def _end_episodes(self, dones, terminated, st):
+        """Masked by dones: evaluation statistics, the per-step log means, the curriculum."""
+        vals = self._episode_values(terminated)
+        d = dones.float()
+        first = dones & (self._stats_count == 0)
         for k, v in vals.items():
-            self._stats_first[k][ids] = torch.where(first, v, self._stats_first[k][ids])
-            self._stats_sum[k][ids] += v
-        self._stats_count[ids] += 1
-        log = self.extras["log"]
+            self._stats_first[k].copy_(torch.where(first, v, self._stats_first[k]))
+            self._stats_sum[k].add_(v * d)
+        self._stats_count.add_(dones.long())
         T_s = float(self._env.episode_length_s)
-        for k, v in self.episode_sums.items():
-            log["rew_" + k] = v[ids] / T_s
-        log["terrain_level"] = self.terrain_levels.float().mean()
-        log["goal_fraction"] = vals["goal_fraction"]
-        log["fell"] = vals["fell"]
+        nd = d.sum()
+        inv = 1.0 / nd.clamp(min=1.0)
+        logs = [(v * d).sum() * inv / T_s for v in self.episode_sums.values()]
+        logs += [self.terrain_levels.float().mean(), (vals["goal_fraction"] * d).sum() * inv,
+                 (vals["fell"] * d).sum() * inv, nd]
+        self._log_vec.copy_(torch.stack(logs))
         if self.curriculum:
-            dist = (self.sim.base_pos[ids, :2] - self.env_spawn[ids]).norm(dim=-1)
-            self.terrain_levels[ids] = T.update_levels(
-                self.terrain_levels[ids], dist, self.v_cmd[ids], T_s, self.goal_idx[ids] >= self.num_goals,
-                self._env.curriculum, self.terrain.num_rows, self._gen)
+            dist = (st["pos"][:, :2] - self.env_spawn[:, :2]).norm(dim=-1)
+            new = T.update_levels(self.terrain_levels, dist, self.v_cmd, T_s, self.goal_idx >= self.num_goals,
+                                  self._env.curriculum, self.terrain.num_rows, rnd=self._rand_level)
+            self.terrain_levels.copy_(torch.where(dones, new, self.terrain_levels))
 
-    def _reset_idx(self, ids, new_levels: bool):
-        """New episode for worlds ids: tile goals, spawn, command, zeroed buffers (levels already updated)."""
-        k = len(ids)
-        lv, col = self.terrain_levels[ids], self.terrain_cols[ids]
-        self.env_goals[ids] = self.tile_goals[lv, col]
-        pos = self._spawn_pos(ids)
-        self.env_spawn[ids] = pos[:, :2]
-        yaw = self._uniform((-float(self._env.spawn.yaw_range), float(self._env.spawn.yaw_range)), k)
-        self.sim.reset(ids, pos, yaw, self.q0.expand(k, -1))
-        if bool(self._dr.physical.resample_on_reset) and new_levels:
-            self._apply_dynamics_dr(ids)
-        v = self._task.get("v_cmd") or self._env.commands.v_cmd
-        self.v_cmd[ids] = self._uniform(v, k)
-        self.goal_idx[ids] = 0
-        self.episode_length_buf[ids] = 0
-        self.actions[ids] = 0.0
-        self.last_actions[ids] = 0.0
-        self.max_x[ids] = pos[:, 0]
-        self.ep_return[ids] = 0.0
-        for v_ in self.episode_sums.values():
-            v_[ids] = 0.0
+    def _begin_episodes(self, mask):
+        """Masked: new episode bookkeeping for the envs in mask (tile goals, spawn point, command, zeroed buffers).
+        QuadrupedSim.reset of the same envs follows (it needs their indices)."""
+        m1 = mask[:, None]
+        self.env_goals.copy_(torch.where(mask[:, None, None], self.tile_goals[self.terrain_levels,
+                                                                             self.terrain_cols], self.env_goals))
+        spawn = self._spawn_pos()
+        self.env_spawn.copy_(torch.where(m1, spawn, self.env_spawn))
+        self.v_cmd.copy_(torch.where(mask, self._rand_v, self.v_cmd))
+        self.goal_idx.masked_fill_(mask, 0)
+        self._episode_length.masked_fill_(mask, 0)
+        self.actions.masked_fill_(m1, 0.0)
+        self.last_actions.masked_fill_(m1, 0.0)
+        self.max_x.copy_(torch.where(mask, spawn[:, 0], self.max_x))
+        self.ep_return.masked_fill_(mask, 0.0)
+        for v in self.episode_sums.values():
+            v.masked_fill_(mask, 0.0)
 
     # ----------------------------------------------------------------------------------------------------------------
-    def _compute_obs(self, reset_mask) -> dict:
+    # phase 2 (static shapes): observations, after the resets
+    def _obs_fn(self) -> dict:
         oc = self._env.observations
         st = self._state()
         self._goal_yaws(st)
@@ -391,28 +488,25 @@ class ParkourEnv(VecEnv):
                       self.sim.joint_vel, self.actions, st["contact"], sc)
         hs = self.sampler.scan(st["pos"], st["yaw"], self.scan_points)
         m = O.height_scan(st["pos"][:, 2], hs, float(self._env.scan.offset), float(self._env.scan.clip))
-        self.history = O.push_history(self.history, x, reset_mask, bool(oc.zero_yaw_in_history))
+        self.history.copy_(O.push_history(self.history, x, self._obs_mask, bool(oc.zero_yaw_in_history)))
         policy = torch.cat([x, m, self.history.flatten(1)], dim=-1)
         s = self.sim
         e_exp = O.explicit_privileged(st["lin_vel_b"], sc)
         e = O.privileged(s.added_mass, s.com_offset, s.xi, s.friction, s.motor_strength, sc)
-        return {"policy": policy, "critic": torch.cat([policy, e_exp, e], dim=-1)}
-
-    def _goal_yaws(self, st):
-        """Current goal, heading to it (target yaw) and heading to the next one (EP's next_target_yaw)."""
-        cur, nxt = self._goal_geometry(st["pos"][:, :2])
-        rel, rel_n = cur - st["pos"][:, :2], nxt - st["pos"][:, :2]
-        st["goal_xy"] = cur
-        st["target_yaw"] = torch.atan2(rel[:, 1], rel[:, 0])
-        st["next_target_yaw"] = torch.atan2(rel_n[:, 1], rel_n[:, 0])
+        critic = torch.cat([policy, e_exp, e], dim=-1)
+        if not hasattr(self, "_obs"):
+            return {"policy": policy, "critic": critic}
+        self._obs["policy"].copy_(policy)
+        self._obs["critic"].copy_(critic)
+        return self._obs
 
     # ----------------------------------------------------------------------------------------------------------------
     # evaluation statistics
     def reset_eval_stats(self) -> None:
-        n = self.num_envs
-        self._stats_first = {k: torch.zeros(n, device=self.device) for k in STAT_KEYS}
-        self._stats_sum = {k: torch.zeros(n, device=self.device) for k in STAT_KEYS}
-        self._stats_count = torch.zeros(n, dtype=torch.long, device=self.device)
+        for d in (self._stats_first, self._stats_sum):
+            for v in d.values():
+                v.zero_()
+        self._stats_count.zero_()
 
     def episode_stats(self, reduce: str = "first") -> dict:
         """Per-env statistics of completed episodes since reset_eval_stats(): reduce="first" -> the first completed

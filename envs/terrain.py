@@ -266,18 +266,16 @@ class HeightSampler:
 
 
 def update_levels(levels: torch.Tensor, distance: torch.Tensor, v_cmd: torch.Tensor, episode_s: float,
-                  all_goals: torch.Tensor, cur_cfg, num_rows: int, generator: torch.Generator | None = None):
+                  all_goals: torch.Tensor, cur_cfg, num_rows: int, generator: torch.Generator | None = None,
+                  rnd: torch.Tensor | None = None):
     """EP curriculum: promote if the robot went > promote*v_cmd*T (or reached every goal), demote if < demote*v_cmd*T.
-    Beyond the top: saturate (default) or a random level ("random", as EP)."""
+    Beyond the top: saturate (default) or a random level ("random", as EP; `rnd` = pre-drawn levels, else drawn)."""
     target = v_cmd * episode_s
     up = (distance > float(cur_cfg["promote"]) * target) | all_goals
     down = (distance < float(cur_cfg["demote"]) * target) & ~up
-    new = levels + up.long() - down.long()
-    new = new.clamp(min=0)
-    over = new >= num_rows
+    new = (levels + up.long() - down.long()).clamp(min=0)
     if str(cur_cfg["top"]) == "random":
-        rnd = torch.randint(0, num_rows, levels.shape, device=levels.device, generator=generator)
-        new = torch.where(over, rnd, new)
-    else:
-        new = new.clamp(max=num_rows - 1)
-    return new
+        if rnd is None:
+            rnd = torch.randint(0, num_rows, levels.shape, device=levels.device, generator=generator)
+        return torch.where(new >= num_rows, rnd, new)
+    return new.clamp(max=num_rows - 1)

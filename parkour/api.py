@@ -59,13 +59,22 @@ def pretrain(cfg: DictConfig, run_dir: Path, overrides: list[str] | None = None)
     return out
 
 
-def finetune(cfg: DictConfig, xi, checkpoint: str | None, run_dir: Path, overrides: list[str] | None = None) -> dict:
+def _reuse(env, xi_arr):
+    """An env passed in by the caller (saves the simulator build) gets the job's legs in place."""
+    if env is not None:
+        env.set_morphology(xi_arr)
+    return env
+
+
+def finetune(cfg: DictConfig, xi, checkpoint: str | None, run_dir: Path, overrides: list[str] | None = None,
+             env=None) -> dict:
     """Fine-tune ``checkpoint`` (actor + critic, fresh optimizer) on identical robots of morphology ``xi`` for
-    cfg.runner.max_iterations; ``checkpoint=None`` is standard training from scratch.
-    Returns dict(checkpoint=str, iterations=int, wall_s=float, run_dir, exported, progress)."""
+    cfg.runner.max_iterations; ``checkpoint=None`` is standard training from scratch.  ``env``: an existing
+    ParkourEnv to reuse (its morphology is set to xi in place) instead of building one.
+    Returns dict(checkpoint=str, iterations=int, wall_s=float, run_dir, exported, progress, interrupted)."""
     cfg = jobs.with_xi(_job_cfg(cfg, "finetune"), xi)
-    jobs.validate_morphology(cfg, required=True)
-    return jobs.train(cfg, Path(run_dir), checkpoint, overrides=overrides)
+    xi_arr = jobs.validate_morphology(cfg, required=True)
+    return jobs.train(cfg, Path(run_dir), checkpoint, overrides=overrides, env=_reuse(env, xi_arr))
 
 
 def _stats_summary(stats: dict, n: int) -> dict:
@@ -90,7 +99,7 @@ def _stats_summary(stats: dict, n: int) -> dict:
 
 def evaluate(cfg: DictConfig, xi, checkpoint: str, out_json: Path | None = None, env=None) -> dict:
     """The paper's fitness (eq. 4): cfg.env.num_envs robots of morphology ``xi`` run one full episode each with the
-    deterministic (mean) action of ``checkpoint``'s actor.  Returns (and writes to out_json) dict(mean_return,
+    deterministic (mean) action of ``checkpoint``'s actor (``env``: an existing ParkourEnv to reuse).  Returns (and writes to out_json) dict(mean_return,
     stderr, goals_reached, falls, episodes, farthest_gap, highest_platform, ...)."""
     t0 = time.perf_counter()
     cfg = jobs.with_xi(_job_cfg(cfg, "evaluate"), xi)
@@ -99,8 +108,9 @@ def evaluate(cfg: DictConfig, xi, checkpoint: str, out_json: Path | None = None,
         raise JobError("evaluate needs checkpoint=PATH")
     ckpt = jobs.read_checkpoint(checkpoint)
     jobs.precheck_algo(ckpt, checkpoint, cfg)
+    jobs.configure_torch(cfg)
     jobs.seed_everything(int(cfg.seed))
-    env = jobs.build_env(cfg) if env is None else env
+    env = jobs.build_env(cfg) if env is None else _reuse(env, xi_arr)
     runner = jobs.build_runner(env, cfg, None)
     jobs.check_compatible(ckpt, checkpoint, runner, need_critic=False)
     runner.alg.load(ckpt, {"actor": True, "critic": False, "optimizer": False, "iteration": False}, strict=True)

@@ -9,7 +9,9 @@ is honoured (default runs/<job>/<timestamp>).
 from __future__ import annotations
 
 import json
+import signal
 import sys
+import threading
 
 from omegaconf import OmegaConf
 
@@ -55,12 +57,20 @@ def _run(job: str, argv: list[str]) -> int:
         raise ValueError(job)
     out.pop("progress", None)
     print(json.dumps(out, indent=1))
-    return 0
+    return 130 if out.get("interrupted") else 0
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
 
 
 def main(job: str, argv: list[str] | None = None) -> int:
     from envs.morphology import MorphologyError
 
+    # SIGTERM (a scheduler's kill, `timeout`) stops training like Ctrl-C: the last iteration is saved and exported.
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
         return _run(job, sys.argv[1:] if argv is None else list(argv))
     except (jobs.JobError, MorphologyError) as e:
@@ -69,3 +79,6 @@ def main(job: str, argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{job}: interrupted", file=sys.stderr)
         return 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)

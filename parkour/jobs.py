@@ -7,6 +7,7 @@ export.  Every user error is a :class:`JobError` whose message is one line; the 
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import random
@@ -21,6 +22,7 @@ from hydra.errors import HydraException
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from rsl_rl.runners import OnPolicyRunner
+from rsl_rl.utils.log_writer import LogWriter
 from parkour.train_cfg import build_train_cfg
 
 REPO = Path(__file__).resolve().parents[1]
@@ -100,6 +102,14 @@ def with_xi(cfg: DictConfig, xi) -> DictConfig:
     out = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
     out.morphology.xi = None if xi is None else [float(v) for v in np.asarray(xi, dtype=float).ravel()]
     return out  # type: ignore[return-value]
+
+
+def configure_torch(cfg: DictConfig) -> None:
+    """cfg.torch_threads (null: torch's default).  On a CPU shared with other processes, 1 thread avoids OpenMP
+    spin-waiting: measured 2.6 ms vs 33 ms for one 768x660x32 linear forward+backward on 2 loaded cores."""
+    n = cfg.get("torch_threads")
+    if n:
+        torch.set_num_threads(int(n))
 
 
 def seed_everything(seed: int) -> None:
@@ -220,6 +230,20 @@ class ParkourRunner(OnPolicyRunner):
               f"collect {kw['collect_time']:.2f}s learn {kw['learn_time']:.2f}s", flush=True)
 
 
+class ScalarsJsonlWriter(LogWriter):
+    """Fallback rsl-rl log writer (scalars.jsonl in the run dir) where the tensorboard package is not installed."""
+
+    def __init__(self, log_dir: str):
+        Path(log_dir).mkdir(parents=True, exist_ok=True)
+        self._file = open(Path(log_dir) / "scalars.jsonl", "a")
+
+    def add_scalar(self, tag: str, scalar_value: float, global_step: int) -> None:
+        self._file.write(json.dumps({"tag": tag, "value": float(scalar_value), "step": int(global_step)}) + "\n")
+
+    def stop(self) -> None:
+        self._file.flush()
+
+
 def build_env(cfg: DictConfig):
     from envs.parkour_env import ParkourEnv
 
@@ -228,6 +252,9 @@ def build_env(cfg: DictConfig):
 
 def build_runner(env, cfg: DictConfig, log_dir: Path | None) -> ParkourRunner:
     train_cfg = build_train_cfg(cfg.algo, cfg.runner, run_name=f"{cfg.job}:{cfg.algo.name}:{cfg.task.name}")
+    if train_cfg.get("logger", "tensorboard") == "tensorboard" and importlib.util.find_spec("tensorboard") is None:
+        print("[train] tensorboard is not installed: scalars go to <run dir>/scalars.jsonl", flush=True)
+        train_cfg["logger"] = {"class_name": "parkour.jobs:ScalarsJsonlWriter"}
     meta = {
         "format": META_FORMAT,
         "job": cfg.job,
@@ -273,14 +300,18 @@ def write_run_files(run_dir: Path, cfg: DictConfig, env, overrides: list[str] | 
 
 
 def export_policy(runner: ParkourRunner, run_dir: Path, export_cfg) -> dict:
+    """TorchScript and ONNX copies of the final actor (normalizer included) under run_dir/exported/."""
     out = {}
     folder = run_dir / "exported"
     if export_cfg.get("jit", True):
         runner.export_policy_to_jit(str(folder), "policy.pt")
         out["jit"] = str(folder / "policy.pt")
     if export_cfg.get("onnx", True):
-        runner.export_policy_to_onnx(str(folder), "policy.onnx")
-        out["onnx"] = str(folder / "policy.onnx")
+        try:
+            runner.export_policy_to_onnx(str(folder), "policy.onnx")
+            out["onnx"] = str(folder / "policy.onnx")
+        except ImportError as e:  # onnx / onnxscript not installed (e.g. a bare GPU machine): keep the JIT export
+            print(f"[export] ONNX export skipped: {one_line(e)}", flush=True)
     return out
 
 
@@ -303,6 +334,7 @@ def train(cfg: DictConfig, run_dir: Path, init_checkpoint: str | None = None, ov
     if init is not None:
         precheck_algo(init, init_checkpoint, cfg)
 
+    configure_torch(cfg)
     seed_everything(int(cfg.seed))
     env = build_env(cfg) if env is None else env
     runner = build_runner(env, cfg, run_dir)
@@ -323,13 +355,23 @@ def train(cfg: DictConfig, run_dir: Path, init_checkpoint: str | None = None, ov
         cb.attach(runner, cfg)
     total = int(cfg.runner.max_iterations)
     done = 0 if runner.current_learning_iteration is None else runner.current_learning_iteration + 1
+    interrupted = False
     if total - done > 0:
-        runner.learn(total - done, init_at_random_ep_len=bool(cfg.runner.init_at_random_ep_len))
+        try:
+            runner.learn(total - done, init_at_random_ep_len=bool(cfg.runner.init_at_random_ep_len))
+        except KeyboardInterrupt:  # SIGINT / SIGTERM (cli): keep the last completed iteration, export, report
+            interrupted = True
+            it = runner.current_learning_iteration
+            if it is not None:
+                runner.save(str(run_dir / f"model_{it}.pt"))
+            print(f"[{cfg.job}] interrupted after iteration {it}; resume=true continues from model_{it}.pt",
+                  flush=True)
     else:
         print(f"[{cfg.job}] {run_dir} already has {done} of {total} iterations", flush=True)
     exported = export_policy(runner, run_dir, cfg.runner.export)
     ckpts = list_checkpoints(run_dir)
     return {
+        "interrupted": interrupted,
         "checkpoint": str(ckpts[-1]) if ckpts else None,
         "iterations": 0 if runner.current_learning_iteration is None else runner.current_learning_iteration + 1,
         "wall_s": time.perf_counter() - t0,

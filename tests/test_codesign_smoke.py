@@ -56,15 +56,19 @@ def test_codesign_cli_end_to_end(generalist, tmp_path):
 
 
 def test_online_pcodp_evaluates_the_generalist(generalist, tmp_path):
+    """Online-PCODP, with each candidate in its own process and a batch of 2 run side by side."""
     cfg = compose_config("codesign", ["experiment=smoke", f"checkpoint={generalist}", f"run_dir={tmp_path}",
                                       "task=high_jump", "codesign.method=online_pcodp", "codesign.n_trials=2",
-                                      "codesign.n_init=2", "codesign.evaluate.env.num_envs=4", "codesign.report=false"])
+                                      "codesign.n_init=2", "codesign.q=2", "codesign.workers=2",
+                                      "codesign.candidate_mode=subprocess", "codesign.evaluate.env.num_envs=4",
+                                      "codesign.report=false"])
     run_codesign(cfg, log=lambda s: None)
     fin = finished_trials(read_record(tmp_path / RECORD_NAME)[1])
     assert [t["status"] for t in fin] == ["done", "done"], [t.get("error") for t in fin]
     for t in fin:
         assert t["iterations"] == 0 and t["finetune_s"] == 0.0 and t["checkpoint"] == generalist
         assert not (Path(t["trial_dir"]) / "finetune").exists()
+        assert (Path(t["trial_dir"]) / "result.json").exists()  # it ran in a child process
 
 
 def test_heatmap_small_grid(generalist, tmp_path):

@@ -83,12 +83,16 @@ def test_reset_touches_only_reset_worlds_and_logs(env):
     assert env.episode_length_buf[0] == 0
     assert torch.equal(env.episode_length_buf[1:], len_before[1:] + 1)
     # world 0 is back at its spawn point; the others moved on from where they were (one 20 ms step)
-    assert torch.allclose(env.sim.base_pos[0, :2], env.env_spawn[0])
+    assert torch.allclose(env.sim.base_pos[0], env.env_spawn[0])
+    yaw_sum = env.episode_sums["yaw_tracking"]                              # > 0 every step (exp of an error)
+    assert yaw_sum[0] == 0 and torch.all(yaw_sum[1:] > 0)                    # the others' episodes go on
+    h = env.history
+    assert torch.equal(h[0, 0], h[0, -1]) and not torch.equal(h[1, 0], h[1, -1])  # only world 0's history refilled
     assert (env.sim.base_pos[1:] - pos_before[1:]).norm(dim=-1).max() < 0.1
     log = extras["log"]
-    for k in env.episode_sums:
-        assert log["rew_" + k].shape == (1,)
-    assert {"terrain_level", "goal_fraction", "fell"} <= set(log)
+    for k in env.episode_sums:                                                # mean over the envs done this step
+        assert log["rew_" + k].shape == () and torch.isfinite(log["rew_" + k])
+    assert {"terrain_level", "goal_fraction", "fell"} <= set(log) and log["episodes_done"] == 1 and log["fell"] == 0
     st = env.episode_stats()
     assert st["episodes"].tolist() == [1] + [0] * (N - 1)
     assert st["length"][0] == env.max_episode_length and st["fell"][0] == 0
@@ -115,7 +119,7 @@ def test_fall_below_terrain_terminates(env):
     env.reset()
     env.reset_eval_stats()
     ids = torch.tensor([2])
-    xy = env.env_spawn[2]
+    xy = env.env_spawn[2, :2]
     env.sim.reset(ids, torch.tensor([[xy[0], xy[1], -0.6]]), torch.zeros(1), env.q0[None])
     _, _, dones, extras = env.step(torch.zeros(N, 12))
     assert dones[2] and not extras["time_outs"][2]

@@ -226,3 +226,24 @@ def test_subprocess_candidate_crash_is_a_failed_trial(tmp_path, monkeypatch):
         else:
             assert t["status"] == "done" and t["fitness"] == pytest.approx(sum(xi)) and t["iterations"] == 3
     assert {t["status"] for t in by.values()} >= {"failed"}
+
+
+@pytest.mark.parametrize("module,args,msg", [
+    ("codesign.run", ["checkpoint=/nonexistent/model.pt"], "does not exist"),
+    ("codesign.run", ["checkpoint=CKPT", "morphology.bounds=[1.3,0.7]"], "inverted"),
+    ("codesign.run", ["checkpoint=CKPT", "morphology.bounds=[0.4,1.4]"], "outside the template limits"),
+    ("codesign.run", ["checkpoint=CKPT", "codesign.method=bogus"], "codesign.method"),
+    ("codesign.heatmap", ["checkpoint=/nonexistent/model.pt"], "does not exist"),
+    ("codesign.heatmap", ["checkpoint=CKPT", "heatmap.grid=[1.4,0.6,9]"], "inverted"),
+])
+def test_cli_bad_input_is_one_line_and_writes_nothing(tmp_path, module, args, msg):
+    ckpt = tmp_path / "model.pt"
+    torch.save({"actor_state_dict": {}}, ckpt)
+    out = tmp_path / "out"
+    key = "run_dir" if module == "codesign.run" else "out_dir"
+    args = [a.replace("CKPT", str(ckpt)) for a in args] + [f"{key}={out}"]
+    r = subprocess.run([sys.executable, "-m", module, *args], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert r.returncode != 0
+    err = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(err) == 1 and msg in err[0], r.stderr
+    assert not out.exists()

@@ -16,6 +16,7 @@ bo:
   raw_samples: 256            # Sobol raw samples to pick the restarts
   mc_samples: 256             # qLogNEI quasi-MC posterior samples
   sequential: true            # q > 1: greedy sequential batch (incremental qLogNEI) instead of joint
+  failed_as_pending: true     # failed ξ enter qLogNEI as pending points: not proposed again and again
 # Merged over the composed config for the two halves of a candidate (e.g. evaluation with more robots).
 finetune: {}
 evaluate:

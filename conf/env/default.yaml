@@ -3,6 +3,7 @@ num_envs: 4096
 episode_length_s: 20.0          # 1000 policy steps at 50 Hz
 action_scale: 0.25              # joint target = q_default + 0.25 a
 clip_actions: 4.8               # EP clips a at 1.2 / action_scale
+cuda_graph: true                # on CUDA, replay the env's two static-shape phases as captured torch CUDA graphs
 spawn:
   height_margin: 0.03           # spawn the trunk this far above its analytic standing height (per ξ)
   yaw_range: 0.0                # initial yaw ~ U(-r, r) [rad]

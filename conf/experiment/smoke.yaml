@@ -21,3 +21,4 @@ algo:
     hidden_dims: [32, 32]
   critic:
     hidden_dims: [32, 32]
+torch_threads: 1               # a shared 2-core CPU: OpenMP spin-waiting makes 2 threads ~10x slower than 1

@@ -1,0 +1,156 @@
+"""Shared pieces of the experiment CLIs: settings from conf/experiments/, configs per checkpoint, one reusable env.
+
+Many evaluations share one ParkourEnv (building one costs seconds; an evaluation of one ξ costs less). Reuse must not
+leak state from one evaluation into the next -- the curriculum moves robots to other terrain levels after each
+episode, the push timer keeps counting and the env's random generator advances by a policy-dependent amount -- so
+:class:`EnvSnapshot` saves that state right after the build and puts it back before every evaluation: each
+(policy, ξ) pair then starts from the same robots, tiles, commands and push schedule.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import torch
+import yaml
+
+REPO = Path(__file__).resolve().parents[2]
+SETTINGS_DIR = REPO / "conf" / "experiments"
+
+
+def load_settings(name: str) -> dict:
+    """conf/experiments/<name>.yaml as a plain dict."""
+    return yaml.safe_load((SETTINGS_DIR / f"{name}.yaml").read_text()) or {}
+
+
+def parse_overrides(items: list[str]) -> list[str]:
+    bad = [a for a in items if "=" not in a]
+    if bad:
+        raise SystemExit(f"error: {bad[0]!r} is neither an option nor a Hydra override key=value")
+    return list(items)
+
+
+def checkpoint_algo(path: str) -> str | None:
+    """The algorithm a checkpoint was trained with (its embedded job metadata), or None."""
+    from parkour import jobs
+
+    return (jobs.read_checkpoint(path).get("infos") or {}).get("algo")
+
+
+def config_for(job: str, overrides: list[str], checkpoint: str | None = None):
+    """conf/<job>.yaml + overrides; algo=<the checkpoint's> is added unless an algo override is given, so that a
+    D-Reg policy and a Normal-PPO policy can be evaluated side by side (the env does not depend on algo)."""
+    from parkour import api
+
+    ov = list(overrides)
+    if checkpoint is not None and not any(o.split("=", 1)[0].lstrip("+~") == "algo" for o in ov):
+        algo = checkpoint_algo(checkpoint)
+        if algo:
+            ov.append(f"algo={algo}")
+    return api.load_config(job, ov)
+
+
+def build_env(cfg, xi):
+    """A ParkourEnv for cfg with every robot of morphology xi (later evaluations set their own ξ in place)."""
+    from parkour import jobs
+
+    return jobs.build_env(jobs.with_xi(cfg, xi))
+
+
+class EnvSnapshot:
+    """The env state an evaluation may change and that must not carry over to the next one."""
+
+    DYNAMICS = ("friction", "added_mass", "com_offset", "motor_strength")
+
+    def __init__(self, env):
+        self.levels = env.terrain_levels.clone()
+        self.cols = env.terrain_cols.clone()
+        self.counter = int(env.common_step_counter)
+        gen = getattr(env, "_gen", None)  # the env's torch generator (commands, pushes, yaw); no public accessor yet
+        self.gen_state = None if gen is None else gen.get_state()
+        self.dynamics = {k: getattr(env.sim, k).clone() for k in self.DYNAMICS}
+
+    def restore(self, env) -> None:
+        env.terrain_levels.copy_(self.levels)
+        env.terrain_cols.copy_(self.cols)
+        env.common_step_counter = self.counter
+        if self.gen_state is not None:
+            env._gen.set_state(self.gen_state)
+        changed = any(not torch.equal(getattr(env.sim, k), v) for k, v in self.dynamics.items())
+        if changed:  # only with dr.physical.resample_on_reset: put the build-time dynamics back
+            env.sim.set_dynamics(None, **self.dynamics)
+
+
+def sample_xi(n: int, bounds, seed: int) -> np.ndarray:
+    """n morphologies ξ ~ U(bounds)^4 from their own seeded generator (the same for every policy)."""
+    lo, hi = float(bounds[0]), float(bounds[1])
+    return np.random.default_rng(int(seed)).uniform(lo, hi, size=(int(n), 4))
+
+
+def parse_labelled(items: list[str], what: str = "--checkpoint") -> list[tuple[str, str]]:
+    """["label=path", ...] -> [(label, path)]; a bare path is labelled by its parent dir and file name."""
+    out = []
+    for it in items:
+        label, sep, path = it.partition("=")
+        if not sep:
+            label, path = f"{Path(it).parent.name}/{Path(it).name}", it
+        if not label or not path:
+            raise SystemExit(f"error: {what} expects LABEL=PATH, got {it!r}")
+        out.append((label, path))
+    labels = [label for label, _ in out]
+    if len(set(labels)) != len(labels):
+        raise SystemExit(f"error: {what} labels must be distinct, got {labels}")
+    return out
+
+
+def jsonable(x):
+    """NaN/inf -> None, numpy scalars -> Python, recursively (strict JSON)."""
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return float(x) if math.isfinite(float(x)) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.ndarray):
+        return jsonable(x.tolist())
+    return x
+
+
+def write_json(path: Path, obj) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(jsonable(obj), indent=1, allow_nan=False))
+    tmp.replace(path)
+
+
+def write_csv(path: Path, header: list[str], rows: list[list]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    with open(tmp, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        for r in rows:
+            w.writerow(["" if (isinstance(v, float) and not math.isfinite(v)) else v for v in r])
+    tmp.replace(path)
+
+
+def fmt(v: float, nd: int = 2) -> str:
+    return "n/a" if v is None or not np.isfinite(v) else f"{v:.{nd}f}"
+
+
+def fmt_p(p: float) -> str:
+    """p-values as the paper prints them (4.42 × 10^-5)."""
+    if p is None or not np.isfinite(p):
+        return "n/a"
+    if p == 0:
+        return "< 1e-300"
+    if p >= 1e-3:
+        return f"{p:.3f}"
+    e = int(math.floor(math.log10(p)))
+    return f"{p / 10 ** e:.2f}×10^{e}"

@@ -1,0 +1,215 @@
+"""``python -m codesign.experiments.curves RUN_DIR [RUN_DIR ...] --labels A B ... --out curves.png``
+
+Reward curves against training iteration (paper Fig. 4: D-Reg / A-Reg / Normal / PPG; Fig. 5: fine-tuning vs
+standard training). Each run's curve is read from its progress.jsonl (one row per iteration, key --metric), or, if
+it has none, from its tensorboard event files (tag --tag). Printed and written as CSV (--csv, default next to
+--out): per run the mean of the last K rewards and the iteration at which it starts converging, and for each
+--pair A:B the % gap of A's last-K mean relative to B's (paper: fine-tuning vs standard, 2.88 % and 2.08 %).
+``--export-csv DIR`` also writes every tensorboard scalar of each run to DIR/<label>.scalars.csv (wide: one row
+per iteration, one column per tag; the tags rsl-rl logs against elapsed seconds to DIR/<label>.scalars.time.csv).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from codesign.experiments import common as C
+from codesign.experiments import stats as S
+
+
+def read_progress(run_dir: Path, metric: str) -> tuple[np.ndarray, np.ndarray]:
+    """(iterations, values) from run_dir/progress.jsonl; rows whose metric is null (no episode finished yet) are
+    skipped. A resumed run may have appended an iteration twice: the last row of an iteration wins."""
+    by_it = {}
+    for line in (Path(run_dir) / "progress.jsonl").read_text().splitlines():
+        if not line.strip():
+            continue
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:  # a line cut by a kill mid-write
+            continue
+        v = row.get(metric)
+        if v is not None and "it" in row:
+            by_it[int(row["it"])] = float(v)
+    its = np.array(sorted(by_it), dtype=np.int64)
+    return its, np.array([by_it[i] for i in its], dtype=np.float64)
+
+
+def _accumulator(run_dir: Path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    ea = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})  # 0 = keep every point
+    ea.Reload()
+    return ea
+
+
+def read_tensorboard(run_dir: Path, tag: str) -> tuple[np.ndarray, np.ndarray]:
+    ea = _accumulator(run_dir)
+    tags = ea.Tags().get("scalars", [])
+    if tag not in tags:
+        raise SystemExit(f"error: {run_dir} has no progress.jsonl and its tensorboard events have no tag {tag!r} "
+                         f"(tags: {', '.join(tags[:12])}{'...' if len(tags) > 12 else ''})")
+    by_step = {int(e.step): float(e.value) for e in ea.Scalars(tag)}
+    its = np.array(sorted(by_step), dtype=np.int64)
+    return its, np.array([by_step[i] for i in its], dtype=np.float64)
+
+
+def read_curve(run_dir: Path, metric: str, tag: str) -> tuple[np.ndarray, np.ndarray, str]:
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise SystemExit(f"error: run dir not found: {run_dir}")
+    if (run_dir / "progress.jsonl").is_file():
+        its, v = read_progress(run_dir, metric)
+        return its, v, "progress.jsonl"
+    if not list(run_dir.glob("events.out.tfevents.*")):
+        raise SystemExit(f"error: {run_dir} has neither progress.jsonl nor tensorboard event files")
+    its, v = read_tensorboard(run_dir, tag)
+    return its, v, "tensorboard"
+
+
+def _wide(ea, tags) -> list[list]:
+    table, wall = {}, {}
+    for t in tags:
+        for e in ea.Scalars(t):
+            table.setdefault(int(e.step), {})[t] = float(e.value)
+            wall.setdefault(int(e.step), float(e.wall_time))
+    return [[s, wall[s], *[table[s].get(t, math.nan) for t in tags]] for s in sorted(table)]
+
+
+def export_scalars(run_dir: Path, out_csv: Path) -> int:
+    """Every tensorboard scalar of run_dir as a wide CSV (step, wall_time, one column per tag); returns #rows.
+    rsl-rl logs its ".../time" tags against elapsed seconds, not iterations: those go to <out>.time.csv."""
+    ea = _accumulator(Path(run_dir))
+    tags = sorted(ea.Tags().get("scalars", []))
+    by_it = [t for t in tags if not t.endswith("/time")]
+    by_s = [t for t in tags if t.endswith("/time")]
+    rows = _wide(ea, by_it)
+    C.write_csv(Path(out_csv), ["step", "wall_time", *by_it], rows)
+    if by_s:
+        C.write_csv(Path(out_csv).with_suffix(".time.csv"), ["seconds", "wall_time", *by_s], _wide(ea, by_s))
+    return len(rows)
+
+
+def summarize(labels, curves, last_k: int, frac: float, window: int, pairs) -> tuple[list[dict], list[dict]]:
+    runs = []
+    for lab, (its, v, src) in zip(labels, curves):
+        final = S.last_k_mean(v, last_k)
+        runs.append({"label": lab, "source": src, "iterations": int(its[-1] + 1) if its.size else 0,
+                     "points": int(v.size), "last_k": int(min(last_k, v.size)), "last_k_mean": final,
+                     "max": float(v.max()) if v.size else math.nan,
+                     "converged_at": S.convergence_iteration(its, v, final, frac, window)})
+    gaps = []
+    for a, b in pairs:
+        ra, rb = runs[a], runs[b]
+        gaps.append({"run": ra["label"], "reference": rb["label"], "run_mean": ra["last_k_mean"],
+                     "reference_mean": rb["last_k_mean"], "gap_pct": S.pct_gap(ra["last_k_mean"], rb["last_k_mean"]),
+                     "abs_gap_pct": abs(S.pct_gap(ra["last_k_mean"], rb["last_k_mean"]))})
+    return runs, gaps
+
+
+def plot(labels, curves, out: Path, smooth: int, ylabel: str, title: str | None) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.2), layout="constrained")
+    for lab, (its, v, _) in zip(labels, curves):
+        line, = ax.plot(its, S.moving_average(v, smooth), label=lab, lw=1.4)
+        if smooth > 1:  # the raw curve faintly behind the smoothed one
+            ax.plot(its, v, color=line.get_color(), alpha=0.2, lw=0.8)
+    ax.set_xlabel("iteration")
+    ax.set_ylabel(ylabel)
+    if title:
+        ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=130)
+    plt.close(fig)
+
+
+def _pairs(specs: list[str], labels: list[str]) -> list[tuple[int, int]]:
+    out = []
+    for s in specs:
+        m = re.fullmatch(r"\s*([^:]+)\s*:\s*([^:]+)\s*", s)
+        if not m:
+            raise SystemExit(f"error: --pair expects RUN:REFERENCE (labels or 0-based indices), got {s!r}")
+        idx = []
+        for tok in m.groups():
+            if tok in labels:
+                idx.append(labels.index(tok))
+            elif tok.isdigit() and int(tok) < len(labels):
+                idx.append(int(tok))
+            else:
+                raise SystemExit(f"error: --pair {s!r}: {tok!r} is neither a label ({labels}) nor a run index")
+        out.append((idx[0], idx[1]))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    st = C.load_settings("curves")
+    ap = argparse.ArgumentParser(prog="python -m codesign.experiments.curves", description=__doc__.split("\n\n")[1],
+                                 formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("run_dirs", nargs="+", type=Path, metavar="RUN_DIR")
+    ap.add_argument("--labels", nargs="+", help="one per run (default: the run dir names)")
+    ap.add_argument("--out", type=Path, help="PNG of the curves")
+    ap.add_argument("--csv", type=Path, help="summary CSV (default: --out with .csv; none without --out)")
+    ap.add_argument("--pair", action="append", default=[], metavar="RUN:REF",
+                    help="% gap of RUN's last-K mean relative to REF's (labels or indices; repeat)")
+    ap.add_argument("--last-k", type=int, default=int(st["last_k"]))
+    ap.add_argument("--metric", default=st["metric"], help="progress.jsonl key")
+    ap.add_argument("--tag", default=st["tensorboard_tag"], help="tensorboard tag (fallback)")
+    ap.add_argument("--smooth", type=int, default=int(st["smooth"]), help="moving average window of the plot")
+    ap.add_argument("--title")
+    ap.add_argument("--export-csv", type=Path, metavar="DIR", help="write DIR/<label>.scalars.csv per run")
+    a = ap.parse_intermixed_args(argv)
+    labels = a.labels or [p.name for p in a.run_dirs]
+    if len(labels) != len(a.run_dirs):
+        ap.error(f"{len(a.run_dirs)} run dirs but {len(labels)} labels")
+    if len(set(labels)) != len(labels):
+        ap.error(f"labels must be distinct: {labels}")
+    if a.last_k < 1:
+        ap.error("--last-k must be >= 1")
+    pairs = _pairs(a.pair, labels)
+    curves = [read_curve(d, a.metric, a.tag) for d in a.run_dirs]
+    runs, gaps = summarize(labels, curves, a.last_k, float(st["converge_frac"]), int(st["converge_window"]), pairs)
+
+    for r in runs:
+        print(f"{r['label']:>20s}: {r['points']} points ({r['source']}), mean of the last {r['last_k']} "
+              f"{a.metric} = {C.fmt(r['last_k_mean'], 4)}, converging from iteration {r['converged_at']}")
+    for g in gaps:
+        print(f"{g['run']} vs {g['reference']}: {C.fmt(g['run_mean'], 4)} vs {C.fmt(g['reference_mean'], 4)} "
+              f"-> gap {C.fmt(g['gap_pct'])} % (|gap| {C.fmt(g['abs_gap_pct'])} %)")
+    if a.out:
+        plot(labels, curves, a.out, a.smooth, a.metric, a.title)
+        print(f"[curves] {a.out}")
+    csv_path = a.csv or (a.out.with_suffix(".csv") if a.out else None)
+    if csv_path:
+        rows = [["run", r["label"], "", r["source"], r["iterations"], r["points"], r["last_k"], r["last_k_mean"],
+                 "", "", r["max"], r["converged_at"]] for r in runs]
+        rows += [["gap", g["run"], g["reference"], "", "", "", a.last_k, g["run_mean"], g["reference_mean"],
+                  g["gap_pct"], "", ""] for g in gaps]
+        C.write_csv(csv_path, ["kind", "label", "reference", "source", "iterations", "points", "last_k",
+                               "last_k_mean", "reference_last_k_mean", "gap_pct", "max", "converged_at"], rows)
+        print(f"[curves] {csv_path}")
+    if a.export_csv:
+        for lab, d in zip(labels, a.run_dirs):
+            if not list(Path(d).glob("events.out.tfevents.*")):
+                print(f"[curves] {d}: no tensorboard event files, nothing to export", file=sys.stderr)
+                continue
+            p = Path(a.export_csv) / f"{re.sub(r'[^A-Za-z0-9_.-]+', '_', lab)}.scalars.csv"
+            n = export_scalars(d, p)
+            print(f"[curves] {p} ({n} steps)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

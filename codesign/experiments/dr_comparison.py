@@ -1,0 +1,184 @@
+"""``python -m codesign.experiments.dr_comparison --checkpoint spatial=P --checkpoint temporal=P --checkpoint none=P``
+
+The paper's Table II: every policy is evaluated with the project's fitness (parkour.api.evaluate: N robots of one ξ,
+one deterministic episode each, mean undiscounted return) on the same ``--num-morphologies`` random morphologies
+ξ ~ U(morphology.bounds)^4 (seeded). Reported per policy: mean ± standard error of the per-morphology fitness; the
+first policy is compared with each other one by Welch's t-test (scipy.stats.ttest_ind, equal_var=False, as the
+brief asks) and, because every policy sees the same ξ_i, by a paired t-test too.
+
+Written to --out-dir: table.md, per_morphology.csv, results.json, and evals.jsonl (one line per evaluation): a
+rerun with the same out dir, checkpoints, morphologies and overrides skips the evaluations already there, so a
+long comparison survives being cut into several commands. Trailing ``key=value`` arguments are Hydra overrides of
+conf/evaluate.yaml (e.g. device=cuda:0 env.num_envs=256 task=parkour experiment=smoke).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from codesign.experiments import common as C
+from codesign.experiments import stats as S
+
+
+def _identity(label, ckpt, j, xi) -> tuple:
+    return (label, str(ckpt), int(j), tuple(np.round(np.asarray(xi, dtype=float), 6).tolist()))
+
+
+def _load_done(path: Path) -> dict:
+    done = {}
+    if path.is_file():
+        for line in path.read_text().splitlines():
+            if line.strip():
+                r = json.loads(line)
+                done[_identity(r["label"], r["checkpoint"], r["index"], r["xi"])] = r
+    return done
+
+
+def _check_meta(out_dir: Path, meta: dict) -> None:
+    """An out dir holds one comparison: refuse to mix evaluations made under other overrides into it."""
+    p = out_dir / "meta.json"
+    if p.is_file():
+        old = json.loads(p.read_text())
+        for key in ("overrides", "bounds", "num_envs", "task"):
+            if old.get(key) != meta.get(key):
+                raise SystemExit(f"error: {out_dir} holds a comparison with {key}={old.get(key)!r}, this one has "
+                                 f"{meta.get(key)!r}: pass another --out-dir")
+    C.write_json(p, meta)
+
+
+def summarize(labels: list[str], fitness: dict[str, np.ndarray]) -> dict:
+    """Per policy mean ± SE over the morphologies; the first policy t-tested against each other one."""
+    ref = labels[0]
+    out = {}
+    for lab in labels:
+        f = fitness[lab]
+        m, se = S.mean_stderr(f)
+        row = {"mean": m, "stderr": se, "n": int(np.isfinite(f).sum())}
+        if lab != ref:
+            row["welch_t"], row["welch_p"] = S.welch_t(fitness[ref], f)
+            row["paired_t"], row["paired_p"] = S.paired_t(fitness[ref], f)
+        out[lab] = row
+    return out
+
+
+def markdown_table(labels: list[str], summary: dict, meta: dict) -> str:
+    ref = labels[0]
+    head = "| | " + " | ".join(labels) + " |\n|---|" + "---|" * len(labels) + "\n"
+    cells = lambda f: " | ".join(f(summary[lab], lab) for lab in labels)  # noqa: E731
+    rows = [
+        ("Mean value ± SE", lambda r, lab: f"{C.fmt(r['mean'])} ± {C.fmt(r['stderr'])}"),
+        (f"P-value vs {ref} (Welch)", lambda r, lab: "—" if lab == ref else C.fmt_p(r["welch_p"])),
+        (f"t vs {ref} (Welch)", lambda r, lab: "—" if lab == ref else C.fmt(r["welch_t"])),
+        (f"P-value vs {ref} (paired)", lambda r, lab: "—" if lab == ref else C.fmt_p(r["paired_p"])),
+        ("morphologies", lambda r, lab: str(r["n"])),
+    ]
+    body = "".join(f"| {name} | {cells(f)} |\n" for name, f in rows)
+    note = (f"\nFitness = mean undiscounted return of {meta['num_envs']} robots per ξ (task={meta['task']}), "
+            f"{meta['num_morphologies']} morphologies ξ ~ U{tuple(meta['bounds'])}^4 (seed {meta['xi_seed']}); "
+            f"two-sided tests, α = {meta['alpha']}.\n")
+    return "**Comparison of domain randomization methods** (paper Table II)\n\n" + head + body + note
+
+
+def run(checkpoints: list[tuple[str, str]], num_morphologies: int, overrides: list[str], out_dir: Path,
+        xi_seed: int, settings: dict, log=print) -> dict:
+    from parkour import api
+
+    out_dir = Path(out_dir)
+    job = settings.get("job", "evaluate")
+    ov = list(settings.get("overrides") or []) + list(overrides)
+    cfgs = {lab: C.config_for(job, ov, ck) for lab, ck in checkpoints}
+    base = cfgs[checkpoints[0][0]]
+    bounds = [float(v) for v in base.morphology.bounds]
+    xis = C.sample_xi(num_morphologies, bounds, xi_seed)
+    meta = {"overrides": ov, "bounds": bounds, "num_envs": int(base.env.num_envs), "task": str(base.task.name),
+            "num_morphologies": int(num_morphologies), "xi_seed": int(xi_seed),
+            "alpha": float(settings.get("alpha", 0.05)), "checkpoints": dict(checkpoints), "xi": xis.tolist()}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    _check_meta(out_dir, meta)
+    evals_path = out_dir / "evals.jsonl"
+    done = _load_done(evals_path)
+
+    env = snap = None
+    fitness = {lab: np.full(num_morphologies, np.nan) for lab, _ in checkpoints}
+    rows = {lab: [None] * num_morphologies for lab, _ in checkpoints}
+    timing = {}
+    for lab, ck in checkpoints:
+        t0, n_new = time.perf_counter(), 0
+        for j, xi in enumerate(xis):
+            key = _identity(lab, ck, j, xi)
+            if key not in done:
+                if env is None:  # built lazily: a finished comparison is re-summarized without a simulator
+                    env = C.build_env(base, xis[0])
+                    snap = C.EnvSnapshot(env)
+                snap.restore(env)
+                ev = api.evaluate(cfgs[lab], xi, ck, env=env)
+                rec = {"label": lab, "checkpoint": str(ck), "index": j, "xi": [float(v) for v in xi],
+                       **{k: ev[k] for k in ("mean_return", "stderr", "goals_reached", "goal_fraction",
+                                             "fall_rate", "mean_episode_length", "episodes", "wall_s")}}
+                with open(evals_path, "a") as f:
+                    f.write(json.dumps(C.jsonable(rec)) + "\n")
+                done[key] = rec
+                n_new += 1
+                log(f"[dr_comparison] {lab} ξ{j} = {np.round(xi, 3).tolist()}: fitness {ev['mean_return']:.3f} "
+                    f"± {ev['stderr']:.3f}")
+            rows[lab][j] = done[key]
+            fitness[lab][j] = done[key]["mean_return"]
+        timing[lab] = {"evaluated": n_new, "wall_s": time.perf_counter() - t0}
+
+    labels = [lab for lab, _ in checkpoints]
+    summary = summarize(labels, fitness)
+    table = markdown_table(labels, summary, meta)
+    (out_dir / "table.md").write_text(table)
+    header = ["index", "xi_front_thigh", "xi_front_shank", "xi_hind_thigh", "xi_hind_shank"]
+    for lab in labels:
+        header += [f"{lab}_fitness", f"{lab}_stderr", f"{lab}_goals_reached", f"{lab}_fall_rate"]
+    csv_rows = []
+    for j, xi in enumerate(xis):
+        r = [j, *[float(v) for v in xi]]
+        for lab in labels:
+            e = rows[lab][j]
+            r += [e["mean_return"], e["stderr"], e["goals_reached"], e["fall_rate"]]
+        csv_rows.append(r)
+    C.write_csv(out_dir / "per_morphology.csv", header, csv_rows)
+    result = {**meta, "summary": summary, "fitness": {k: v.tolist() for k, v in fitness.items()},
+              "timing": timing}
+    C.write_json(out_dir / "results.json", result)
+    log(table)
+    log(f"[dr_comparison] wrote {out_dir}/table.md, per_morphology.csv, results.json")
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    settings = C.load_settings("dr_comparison")
+    ap = argparse.ArgumentParser(prog="python -m codesign.experiments.dr_comparison",
+                                 description=__doc__.split("\n\n")[1], formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--checkpoint", action="append", required=True, metavar="LABEL=PATH",
+                    help="a policy to compare (repeat; the first is the reference of the t-tests)")
+    ap.add_argument("--num-morphologies", type=int, default=int(settings["num_morphologies"]))
+    ap.add_argument("--xi-seed", type=int, default=int(settings["xi_seed"]))
+    ap.add_argument("--out-dir", type=Path, default=Path(settings["out_dir"]))
+    ap.add_argument("overrides", nargs="*", metavar="key=value", help="Hydra overrides of conf/evaluate.yaml")
+    a = ap.parse_intermixed_args(argv)
+    cks = C.parse_labelled(a.checkpoint)
+    if len(cks) < 2:
+        ap.error("give at least two --checkpoint LABEL=PATH to compare")
+    if a.num_morphologies < 2:
+        ap.error("--num-morphologies must be >= 2 (a t-test needs two values per policy)")
+    from parkour.jobs import JobError
+
+    try:
+        run(cks, a.num_morphologies, C.parse_overrides(a.overrides), a.out_dir, a.xi_seed, settings)
+    except JobError as e:
+        print(f"dr_comparison: error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,144 @@
+"""Pure statistics of the Section III experiments (numpy / scipy only, no simulator): tested on synthetic inputs."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import stats as sps
+
+
+def _finite(x) -> np.ndarray:
+    a = np.asarray(x, dtype=np.float64).ravel()
+    return a[np.isfinite(a)]
+
+
+def mean_stderr(x) -> tuple[float, float]:
+    """Mean and standard error of the mean (sample std, ddof=1) of the finite values; SE is 0 for one value."""
+    a = _finite(x)
+    if a.size == 0:
+        return math.nan, math.nan
+    se = float(a.std(ddof=1) / math.sqrt(a.size)) if a.size > 1 else 0.0
+    return float(a.mean()), se
+
+
+def welch_t(a, b) -> tuple[float, float]:
+    """Welch's two-sample t-test (unequal variances): (t statistic, two-sided p-value); nan when undefined."""
+    a, b = _finite(a), _finite(b)
+    if a.size < 2 or b.size < 2:
+        return math.nan, math.nan
+    r = sps.ttest_ind(a, b, equal_var=False)
+    return float(r.statistic), float(r.pvalue)
+
+
+def paired_t(a, b) -> tuple[float, float]:
+    """Paired t-test over the same morphologies (a[i], b[i] evaluated on the same ξ_i): rows where either is
+    non-finite are dropped. nan when undefined (fewer than 2 pairs, or identical samples)."""
+    a, b = np.asarray(a, dtype=np.float64).ravel(), np.asarray(b, dtype=np.float64).ravel()
+    ok = np.isfinite(a) & np.isfinite(b)
+    if ok.sum() < 2 or np.all(a[ok] == b[ok]):
+        return math.nan, math.nan
+    r = sps.ttest_rel(a[ok], b[ok])
+    return float(r.statistic), float(r.pvalue)
+
+
+# ---------------------------------------------------------------------------------------------------------- curves
+def last_k_mean(values, k: int) -> float:
+    """Mean of the last k finite values (all of them if fewer)."""
+    a = _finite(values)
+    if a.size == 0:
+        return math.nan
+    return float(a[-int(k):].mean())
+
+
+def pct_gap(a: float, ref: float) -> float:
+    """Signed relative difference of a to the reference, in % of |ref| (paper Fig. 5: fine-tune vs standard)."""
+    if not np.isfinite(a) or not np.isfinite(ref) or ref == 0:
+        return math.nan
+    return float(100.0 * (a - ref) / abs(ref))
+
+
+def moving_average(values, window: int) -> np.ndarray:
+    """Trailing moving average (the first window-1 points average what exists so far); window 1 = identity."""
+    v = np.asarray(values, dtype=np.float64)
+    w = max(1, int(window))
+    if w == 1 or v.size == 0:
+        return v.copy()
+    c = np.cumsum(np.insert(v, 0, 0.0))
+    idx = np.arange(1, v.size + 1)
+    lo = np.maximum(idx - w, 0)
+    return (c[idx] - c[lo]) / (idx - lo)
+
+
+def convergence_iteration(its, values, final: float, frac: float, window: int):
+    """First iteration at which the trailing moving average reaches frac of the way from the curve's first
+    (smoothed) value to ``final``: the "starts converging at iteration N" of Fig. 5. None if never."""
+    its = np.asarray(its)
+    v = moving_average(values, window)
+    if v.size == 0 or not np.isfinite(final):
+        return None
+    start = v[0]
+    target = start + frac * (final - start)
+    hit = v >= target if final >= start else v <= target
+    i = int(np.argmax(hit)) if hit.any() else None
+    return None if i is None else int(its[i])
+
+
+# ----------------------------------------------------------------------------------------------------- jump ladder
+def ladder_rates(values: np.ndarray, cleared: np.ndarray, fell: np.ndarray, timeout_is_failure: bool = False,
+                 decimals: int = 3) -> list[dict]:
+    """Success rate per obstacle value of a ladder of obstacles, one attempt per episode.
+
+    values (E, K): the obstacle values (gap width / platform height) of each episode's tile, in the order the robot
+    meets them (increasing x); 0 or non-finite = no obstacle of the kind evaluated.  cleared (E,): how many of them
+    the episode got past (the env's obstacles_cleared: obstacles are passed in order, so these are the first
+    ``cleared``).  fell (E,): the episode ended in a fall (else a time-out or all goals reached).
+
+    For each distinct value v (rounded to ``decimals``), over the episodes whose tile holds v (first occurrence k):
+      tiles     episodes whose tile holds v
+      reached   episodes that got past everything before v and then either cleared v, or fell (or, with
+                timeout_is_failure, timed out) before clearing it -- i.e. really attempted v
+      cleared   episodes that got past (an obstacle of value) v
+      rate      cleared / reached       (success per attempt at v)
+      rate_tile cleared / tiles         (success from the start of the tile: includes the easier obstacles before)
+    Returns one dict per value, increasing.
+    """
+    vals = np.round(np.asarray(values, dtype=np.float64), decimals)
+    cl = np.asarray(cleared).astype(np.int64).ravel()
+    fl = np.asarray(fell).astype(bool).ravel()
+    E, K = vals.shape
+    if cl.shape != (E,) or fl.shape != (E,):
+        raise ValueError(f"cleared and fell must have shape ({E},), got {cl.shape} and {fl.shape}")
+    rows = {}
+    for e in range(E):
+        seen = set()
+        for k in range(K):
+            v = vals[e, k]
+            if not np.isfinite(v) or v <= 0 or v in seen:
+                continue
+            seen.add(v)
+            # a value repeated later in the tile (the capped top of the ladder) counts once, at its first
+            # occurrence k: passing any later copy implies passing this one
+            r = rows.setdefault(float(v), {"value": float(v), "tiles": 0, "reached": 0, "cleared": 0})
+            r["tiles"] += 1
+            got_there = cl[e] >= k
+            passed = cl[e] >= k + 1
+            if passed:
+                r["cleared"] += 1
+                r["reached"] += 1
+            elif got_there and (fl[e] or timeout_is_failure):
+                r["reached"] += 1
+    out = []
+    for v in sorted(rows):
+        r = rows[v]
+        r["rate"] = r["cleared"] / r["reached"] if r["reached"] else math.nan
+        r["rate_tile"] = r["cleared"] / r["tiles"] if r["tiles"] else math.nan
+        out.append(r)
+    return out
+
+
+def best_cleared(rows: list[dict], threshold: float, min_attempts: int, key: str = "rate") -> float:
+    """The largest value whose success rate (``key``) is >= threshold with >= min_attempts attempts; 0 if none."""
+    n_key = "reached" if key == "rate" else "tiles"
+    ok = [r["value"] for r in rows if r[n_key] >= min_attempts and np.isfinite(r[key]) and r[key] >= threshold]
+    return float(max(ok)) if ok else 0.0

@@ -1,0 +1,20 @@
+# python -m codesign.experiments.jump_ladder: the widest gap (task=long_jump) and highest platform (task=high_jump)
+# a policy clears in >= 80 % of its attempts, per morphology ξ (paper Tab. IV, issue 6).
+job: evaluate
+tasks:                        # task -> the tile type whose obstacles form the ladder
+  long_jump: gap
+  high_jump: platform
+default_xi:                   # morphologies evaluated when no --xi is given (issue 6: nominal + a few)
+  - [1.0, 1.0, 1.0, 1.0]      # nominal
+  - [1.0, 1.0, 1.3, 1.3]      # long hind legs
+  - [0.8, 0.8, 1.3, 1.3]      # short front, long hind (the paper's long-jump optimum shape)
+  - [1.2, 1.2, 1.2, 1.2]      # long legs (the paper's high-jump optimum shape)
+attempts: 256                 # robots = attempts; each robot's first episode is one attempt
+threshold: 0.8                # "cleared" = success rate >= 80 %
+min_attempts: 5               # a rung with fewer attempts than this is reported but never counts as cleared
+timeout_is_failure: false     # an episode that timed out after clearing k obstacles: false -> it never attempted
+                              #   obstacle k+1 (ran out of time); true -> a failure at obstacle k+1
+value_decimals: 3             # obstacle values (m) are grouped after rounding to this many decimals
+overrides:                    # before the command line's
+  - env.curriculum.enabled=false   # fixed tiles spread over every level: every rung of the ladder gets attempts
+out_dir: runs/experiments/jump_ladder
