@@ -48,8 +48,40 @@ def _scalar_items(d: dict) -> dict:
     return {k: v for k, v in d.items() if isinstance(v, (int, float, str, bool)) or v is None}
 
 
-def evaluate_candidate(cfg: DictConfig, xi: np.ndarray, method: str, checkpoint: str | None, trial_dir: Path) -> dict:
-    """Fine-tune (per method) and evaluate one ξ in this process. Returns the loop's result dict."""
+class EnvCache:
+    """One simulator per role ("finetune", "evaluate") kept across candidates of an in-process run.
+
+    Building a ParkourEnv (terrain, Newton model, MuJoCo-Warp solver) takes ~20 s on CPU, longer than a short
+    evaluation; parkour.api accepts an env and sets the candidate's ξ in place. Reuse must not leak one candidate's
+    state into the next (curriculum levels, push timer, random generator), so the state right after the build is
+    snapshotted and put back before every use (codesign.experiments.common.EnvSnapshot); after a failure the env is
+    dropped and rebuilt.
+    """
+
+    def __init__(self):
+        self._envs: dict[str, tuple] = {}
+
+    def get(self, role: str, cfg: DictConfig, xi):
+        from codesign.experiments.common import EnvSnapshot, build_env
+
+        if role not in self._envs:
+            from parkour.jobs import seed_everything
+
+            seed_everything(int(cfg.seed))  # as parkour.api does before its own build: same robots, same DR draws
+            env = build_env(cfg, xi)
+            self._envs[role] = (env, EnvSnapshot(env))
+        env, snap = self._envs[role]
+        snap.restore(env)
+        return env
+
+    def drop(self, role: str) -> None:
+        self._envs.pop(role, None)
+
+
+def evaluate_candidate(cfg: DictConfig, xi: np.ndarray, method: str, checkpoint: str | None, trial_dir: Path,
+                       envs: EnvCache | None = None) -> dict:
+    """Fine-tune (per method) and evaluate one ξ in this process. Returns the loop's result dict.
+    ``envs``: reuse simulators across calls (in-process runs) instead of building two per candidate."""
     from parkour import api  # imported late: the loop and its tests never need the simulator
 
     trial_dir = Path(trial_dir)
@@ -59,9 +91,13 @@ def evaluate_candidate(cfg: DictConfig, xi: np.ndarray, method: str, checkpoint:
     if method in ("ours", "scratch"):
         t0 = time.perf_counter()
         try:
-            ft = api.finetune(_with(cfg, cd.get("finetune")), xi_list, checkpoint if method == "ours" else None,
-                              trial_dir / "finetune")
+            ft_cfg = _with(cfg, cd.get("finetune"))
+            env = None if envs is None else envs.get("finetune", ft_cfg, xi_list)
+            ft = api.finetune(ft_cfg, xi_list, checkpoint if method == "ours" else None, trial_dir / "finetune",
+                              env=env)
         except Exception as e:
+            if envs is not None:
+                envs.drop("finetune")
             raise CandidateError(f"fine-tune failed: {type(e).__name__}: {e}", finetune_s=time.perf_counter() - t0) from e
         ft_s = time.perf_counter() - t0
         policy, iterations = str(ft["checkpoint"]), int(ft.get("iterations", 0))
@@ -69,8 +105,12 @@ def evaluate_candidate(cfg: DictConfig, xi: np.ndarray, method: str, checkpoint:
         raise CodesignError(f"codesign.method must be one of {METHODS}, got {method!r}")
     t1 = time.perf_counter()
     try:
-        ev = api.evaluate(_with(cfg, cd.get("evaluate")), xi_list, policy, out_json=trial_dir / "eval.json")
+        ev_cfg = _with(cfg, cd.get("evaluate"))
+        env = None if envs is None else envs.get("evaluate", ev_cfg, xi_list)
+        ev = api.evaluate(ev_cfg, xi_list, policy, out_json=trial_dir / "eval.json", env=env)
     except Exception as e:
+        if envs is not None:
+            envs.drop("evaluate")
         raise CandidateError(f"evaluation failed: {type(e).__name__}: {e}", finetune_s=ft_s, iterations=iterations,
                              checkpoint=policy, evaluate_s=time.perf_counter() - t1) from e
     ev_s = time.perf_counter() - t1
@@ -97,7 +137,8 @@ class ParkourFitness:
     """fitness(xi, trial_dir) -> result dict, for codesign.loop."""
 
     def __init__(self, cfg: DictConfig, method: str, checkpoint: str | None, mode: str = "inprocess",
-                 timeout_s: float | None = None, target: str = "codesign.fitness:evaluate_candidate"):
+                 timeout_s: float | None = None, target: str = "codesign.fitness:evaluate_candidate",
+                 reuse_env: bool = False):
         if method not in METHODS:
             raise CodesignError(f"codesign.method must be one of {METHODS}, got {method!r}")
         if mode not in ("inprocess", "subprocess"):
@@ -105,10 +146,12 @@ class ParkourFitness:
         self.cfg, self.method, self.checkpoint, self.mode = cfg, method, checkpoint, mode
         self.timeout_s = float(timeout_s) if timeout_s else None
         self.target = target  # "module:function" with evaluate_candidate's signature (tests point it elsewhere)
+        self.envs = EnvCache() if reuse_env and mode == "inprocess" else None
 
     def __call__(self, xi, trial_dir: Path) -> dict:
         if self.mode == "inprocess":
-            return load_target(self.target)(self.cfg, xi, self.method, self.checkpoint, Path(trial_dir))
+            extra = {} if self.envs is None else {"envs": self.envs}
+            return load_target(self.target)(self.cfg, xi, self.method, self.checkpoint, Path(trial_dir), **extra)
         return self._subprocess(xi, Path(trial_dir))
 
     def _subprocess(self, xi, trial_dir: Path) -> dict:

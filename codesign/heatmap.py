@@ -137,7 +137,7 @@ def run_heatmap(cfg: DictConfig, fitness: Callable | None = None, log: Callable[
         with open_dict(fcfg):  # evaluate_candidate reads its per-half overrides from codesign.{finetune,evaluate}
             fcfg.codesign = {"finetune": hm.get("finetune_overrides") or {}, "evaluate": {}}
         fitness = ParkourFitness(fcfg, method, checkpoint, mode=str(hm.get("candidate_mode", "inprocess")),
-                                 timeout_s=hm.get("candidate_timeout_s"))
+                                 timeout_s=hm.get("candidate_timeout_s"), reuse_env=bool(hm.get("reuse_env", False)))
     n_cells = len(values) ** 2
     workers = int(hm.get("workers", 1))
     if workers > 1 and str(hm.get("candidate_mode", "inprocess")) != "subprocess":

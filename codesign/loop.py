@@ -36,6 +36,7 @@ class LoopSettings:
     workers: int = 1  # candidates of one batch evaluated concurrently (only useful with subprocess candidates)
     seed: int = 0
     min_done_for_bo: int = 2  # fewer successful trials than this: keep drawing Sobol points instead of fitting a GP
+    max_consecutive_failures: int = 0  # stop the run after this many failed trials in a row (0: never)
 
     def check(self) -> "LoopSettings":
         from codesign.space import CodesignError
@@ -124,11 +125,18 @@ class CodesignLoop:
 
     # ---- choosing candidates --------------------------------------------------------------------------------------
     def _observations(self):
-        done = [t for t in self.record.finished() if t["status"] == "done"]
+        fin = self.record.finished()
+        done = [t for t in fin if t["status"] == "done"]
         x = np.array([self.space.to_unit(t["xi"]) for t in done]).reshape(-1, self.space.dim)
         y = np.array([t["fitness"] for t in done], dtype=np.float64)
         se = [t.get("stderr") for t in done]
         stderr = None if any(s is None for s in se) else np.array(se, dtype=np.float64)
+        failed = [t for t in fin if t["status"] == "failed"]
+        if failed and len(y) and self.bo_cfg.get("failed_policy", "skip") == "worst":
+            # A morphology whose fine-tune crashes is a bad design: tell the GP so, with the worst fitness seen.
+            x = np.concatenate([x, [self.space.to_unit(t["xi"]) for t in failed]])
+            y = np.concatenate([y, np.full(len(failed), y.min())])
+            stderr = None if stderr is None else np.concatenate([stderr, np.full(len(failed), np.median(stderr))])
         return x, y, stderr
 
     def _n_sobol_used(self) -> int:
@@ -138,7 +146,8 @@ class CodesignLoop:
         t0 = time.perf_counter()
         x, y, stderr = self._observations()
         remaining = self.s.n_trials - next_id
-        if next_id < self.s.n_init or len(y) < self.s.min_done_for_bo:
+        n_done = sum(t["status"] == "done" for t in self.record.finished())
+        if next_id < self.s.n_init or n_done < self.s.min_done_for_bo:
             k = min(self.s.q, remaining, max(self.s.n_init - next_id, 1))
             start = self._n_sobol_used()
             u = bo.sobol_points(start + k, self.space.dim, self.s.seed)[start:start + k]
@@ -146,7 +155,7 @@ class CodesignLoop:
         else:
             k = min(self.s.q, remaining)
             failed = None
-            if self.bo_cfg.get("failed_as_pending", True):
+            if self.bo_cfg.get("failed_policy", "skip") == "pending":
                 # Failed ξ have no fitness for the GP, but as "pending" points qLogNEI counts them as already
                 # covered, so it does not propose the same crashing morphology again and again.
                 failed = np.array([self.space.to_unit(t["xi"]) for t in self.record.finished()
@@ -174,7 +183,27 @@ class CodesignLoop:
                          "xi_unit": [float(v) for v in self.space.to_unit(xis[i])],
                          "bo_s": bo_s / len(u)} for i in range(len(u))]
             self._run_batch(pendings)
+            self._check_failure_streak()
         return self.record.finished()
+
+    def _check_failure_streak(self) -> None:
+        """A systematic fault (wrong checkpoint layout, broken install) fails every trial alike: stop early and say
+        so instead of burning the whole budget; the record stays valid, a resume continues once it is fixed."""
+        limit = self.s.max_consecutive_failures
+        if limit <= 0:
+            return
+        fin = self.record.finished()
+        streak = 0
+        for t in reversed(fin):
+            if t["status"] != "failed":
+                break
+            streak += 1
+        if streak >= limit:
+            from codesign.space import CodesignError
+
+            last = (fin[-1].get("error") or "?").splitlines()[0]
+            raise CodesignError(f"{streak} trials in a row failed, stopping (last error: {last}); fix the cause and "
+                                f"rerun to resume {self.record.run_dir}")
 
 
 def _fmt(xi) -> str:

@@ -86,7 +86,8 @@ def plot_best_so_far(summary: dict, path: Path) -> None:
     ax.set_ylabel("fitness (mean undiscounted return)")
     ax.set_title(f"{summary['meta'].get('task')} — {summary['meta'].get('method')}")
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower right", fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -150,7 +151,8 @@ def render_markdown(summary: dict) -> str:
              f"- search space: ξ ∈ [{meta['bounds'][0]:g}, {meta['bounds'][1]:g}]⁴ ({', '.join(names)})",
              f"- pretrained checkpoint: `{meta.get('checkpoint')}`",
              f"- trials: {len(summary['finished'])} finished ({len(summary['done'])} done, "
-             f"{len(summary['failed'])} failed), {len(summary['pending'])} in flight / interrupted", ""]
+             f"{len(summary['failed'])} failed), {len(summary['pending'])} in flight / interrupted",
+             f"- fine-tune iterations: {sum(int(tr.get('iterations') or 0) for tr in summary['finished'])} in total", ""]
     lines += ["## Best morphology", ""]
     if best:
         se = f" ± {best['stderr']:.3g}" if best.get("stderr") is not None else ""
@@ -158,6 +160,11 @@ def render_markdown(summary: dict) -> str:
                   "| " + " | ".join(names) + " |", "|" + "---|" * len(names),
                   "| " + " | ".join(f"{v:.3f}" for v in best["xi"]) + " |", "",
                   f"Policy: `{best.get('checkpoint')}`", ""]
+        gp = summary.get("gp_best")
+        if gp is not None and gp["trial"] != best["trial"]:
+            lines += [f"The GP posterior mean (which discounts lucky evaluations) ranks trial {gp['trial']} first: "
+                      f"ξ = [{', '.join(f'{v:.3f}' for v in gp['xi'])}], posterior mean {gp['mean']:.4g} "
+                      f"(observed {gp['fitness']:.4g}).", ""]
     else:
         lines += ["No successful trial yet.", ""]
     lines += ["## Top 5 trials", "", "| rank | trial | source | " + " | ".join(names) +
@@ -186,10 +193,31 @@ def render_markdown(summary: dict) -> str:
     return "\n".join(lines)
 
 
+def _gp_best(summary: dict, bo_cfg: dict | None) -> dict | None:
+    """The finished trial with the highest GP posterior mean (needs >= 3 successful trials)."""
+    done = summary["done"]
+    if len(done) < 3:
+        return None
+    try:
+        from codesign.bo import posterior_mean
+
+        meta = summary["meta"]
+        space = SearchSpace(*meta["bounds"], names=tuple(meta["xi_names"]))
+        u = np.array([space.to_unit(t["xi"]) for t in done])
+        y = np.array([t["fitness"] for t in done])
+        se = [t.get("stderr") for t in done]
+        mean, _ = posterior_mean(u, y, None if any(v is None for v in se) else np.array(se, float), u, bo_cfg or {})
+    except Exception:
+        return None
+    k = int(np.argmax(mean))
+    return {**done[k], "mean": float(mean[k])}
+
+
 def write_report(run_dir: Path, bo_cfg: dict | None = None) -> Path:
     run_dir = Path(run_dir)
     meta, events = load_run(run_dir)
     summary = summarize(meta, events)
+    summary["gp_best"] = _gp_best(summary, bo_cfg)
     plot_best_so_far(summary, run_dir / "best_so_far.png")
     plot_xi_pairs(summary, run_dir / "xi_pairs.png", bo_cfg)
     out = run_dir / "report.md"

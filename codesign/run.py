@@ -67,7 +67,8 @@ def prepare(cfg: DictConfig):
         raise CodesignError(f"codesign.method must be one of {list(METHODS)}, got {method!r}")
     space = SearchSpace.from_bounds(cfg.morphology.bounds, limits=cd.get("limits") or (0.6, 1.4))
     settings = LoopSettings(n_trials=int(cd.n_trials), n_init=int(cd.n_init), q=int(cd.q),
-                            workers=int(cd.get("workers", 1)), seed=int(cfg.get("seed", 0))).check()
+                            workers=int(cd.get("workers", 1)), seed=int(cfg.get("seed", 0)),
+                            max_consecutive_failures=int(cd.get("max_consecutive_failures", 0))).check()
     if settings.workers > 1 and str(cd.get("candidate_mode", "inprocess")) != "subprocess":
         # two fine-tunes in one process would share torch / Warp state across threads
         raise CodesignError("codesign.workers > 1 needs codesign.candidate_mode=subprocess")
@@ -96,7 +97,7 @@ def run_codesign(cfg: DictConfig, fitness: Callable | None = None, log: Callable
     run_dir = Path(str(cfg.run_dir)).expanduser().resolve()
     if fitness is None:
         fitness = ParkourFitness(cfg, meta["method"], checkpoint, mode=str(cd.get("candidate_mode", "inprocess")),
-                                 timeout_s=cd.get("candidate_timeout_s"))
+                                 timeout_s=cd.get("candidate_timeout_s"), reuse_env=bool(cd.get("reuse_env", False)))
     with TrialRecord(run_dir, meta, resume=bool(cfg.get("resume", True))) as record:
         if record.meta.get("checkpoint") != meta["checkpoint"]:
             log(f"[codesign] WARNING: the record's trials used checkpoint {record.meta.get('checkpoint')}, "

@@ -31,6 +31,7 @@ heatmap:
   finetune_overrides: {}      # merged over this config for the per-cell fine-tunes only (e.g. {env: {num_envs: 4096}})
   candidate_mode: inprocess   # inprocess | subprocess (a crash then only fails that cell)
   candidate_timeout_s: null
+  reuse_env: true             # inprocess only: one simulator for all cells, its build-time state restored per cell
   workers: 1                  # cells evaluated concurrently (subprocess mode)
   title: null                 # plot title (default: task, mode, checkpoint name)
 

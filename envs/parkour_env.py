@@ -10,7 +10,11 @@ observations) update persistent buffers in place, so on CUDA each is replayed as
 
 Observation groups (fresh tensors every call, rsl-rl keeps references):
   policy = [x_t (48), m_t (132), h_t (10 x 48)]             -> 660
-  critic = policy + [e'_t base lin vel (3), e_t (21)]        -> 684   (e_t = [added mass, CoM 3, ξ - 1 (4), friction, motor strength - 1 (12)])
+  critic = policy + [e'_t base lin vel (3), e_t (21)]        -> 684
+  e_t = [added mass, CoM offset (3), ξ - 1 (4), friction, motor strength - 1 (12)]
+extras: "time_outs" (N,) bool; "log" (on steps where episodes end): rew_<term> (episode sum / T, mean over the
+  envs done this step), terrain_level, goal_fraction, fell, episodes_done.
+Evaluation: reset(), reset_eval_stats(), step ..., episode_stats("first"|"mean") -> STAT_KEYS + "episodes".
 Morphology (cfg.morphology.xi / cfg.dr.mode): a fixed ξ for all worlds if morphology.xi is set; else spatial
 (each world ξ ~ U(bounds)), none (nominal), temporal (all worlds the first of the 81-grid; switch with set_morphology).
 """
@@ -263,7 +267,7 @@ class ParkourEnv(VecEnv):
         return self._reset_mask(mask)
 
     def resample_morphology(self, env_ids=None) -> TensorDict:
-        """Spatial-DR on request: new ξ ~ U(bounds) for worlds env_ids (default all), in place; returns observations."""
+        """Spatial-DR on request: new ξ ~ U(bounds) for worlds env_ids (default all), in place; returns obs."""
         k = self.num_envs if env_ids is None else len(torch.as_tensor(env_ids).reshape(-1))
         lo, hi = morph.validate_bounds(self.cfg.morphology.bounds)
         return self.set_morphology(self._rng.uniform(lo, hi, size=(k, 4)), env_ids)

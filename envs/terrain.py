@@ -1,14 +1,15 @@
 """Parkour terrain: one shared heightfield of difficulty rows x type columns (Extreme Parkour layout).
 
 Tile (level i, column j) covers world x in [i*L, (i+1)*L), y in [j*W, (j+1)*W) (L = tile_length along the running
-direction +x, W = tile_width); a flat border surrounds the grid.  Heights are metres, indexed [row=y, col=x]; heights[r, c]
-is the terrain height at the vertex (origin_x + c*res, origin_y + r*res), which is also how MuJoCo interpolates its hfield.
+direction +x, W = tile_width); a flat border surrounds the grid.  Heights are metres, indexed [row=y, col=x];
+heights[r, c] is the terrain height at the vertex (origin_x + c*res, origin_y + r*res), which is also how MuJoCo
+interpolates its hfield.
 
 Each tile: a flat start platform, then `num_obstacles` obstacles, one per equal slot, then an end margin.
 Waypoints per tile: start, one per obstacle (gap centre / platform top centre / hurdle / stair tread), end.
-Metadata per obstacle: its value (gap width, platform height, hurdle height, step height) so evaluation can report the
-farthest gap / highest platform the robot got past.  An edge mask (noise-free field, cells within `edge_width` of a height
-jump) feeds the clearance reward.
+Metadata per obstacle: its value (gap width, platform height, hurdle height, step height) so evaluation can report
+the farthest gap / highest platform the robot got past.  An edge mask (noise-free field, cells within `edge_width` of
+a height jump) feeds the clearance reward.
 """
 
 from __future__ import annotations

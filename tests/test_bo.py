@@ -130,3 +130,35 @@ def test_bad_settings_and_bounds():
         SearchSpace.from_bounds([0.5, 1.4])
     with pytest.raises(CodesignError):
         LoopSettings(n_trials=0).check()
+
+
+def test_failed_policy_worst_steers_away_from_crashing_region(tmp_path):
+    """Fitness rises with ξ_0 but fine-tunes crash beyond 1.2: 'skip' keeps asking there, 'worst' learns not to."""
+    def cliff(xi):
+        if xi[0] > 1.2:
+            raise RuntimeError("crash")
+        return {"fitness": float(5 * xi[0] - np.sum((np.asarray(xi[1:]) - 1.0) ** 2)), "stderr": 0.05}
+
+    space = SearchSpace.from_bounds([0.6, 1.4])
+    n_failed = {}
+    for policy in ("skip", "worst"):
+        with TrialRecord(tmp_path / policy, _meta(space)) as rec:
+            fin = CodesignLoop(rec, space, cliff, LoopSettings(n_trials=13, n_init=5, seed=0),
+                               {**FAST_BO, "failed_policy": policy}, log=lambda s: None).run()
+        n_failed[policy] = sum(t["status"] == "failed" for t in fin[5:])
+    assert n_failed["worst"] <= 3 and n_failed["worst"] < n_failed["skip"], n_failed
+
+
+def test_failure_streak_stops_the_run_and_resume_continues(tmp_path):
+    def broken(xi):
+        raise RuntimeError("checkpoint layout mismatch")
+
+    space = SearchSpace.from_bounds([0.6, 1.4])
+    settings = LoopSettings(n_trials=10, n_init=3, seed=1, max_consecutive_failures=3)
+    with TrialRecord(tmp_path, _meta(space)) as rec:
+        with pytest.raises(CodesignError, match="3 trials in a row failed.*layout mismatch"):
+            CodesignLoop(rec, space, broken, settings, FAST_BO, log=lambda s: None).run()
+        assert len(rec.finished()) == 3 and not rec.pending()
+    with TrialRecord(tmp_path, _meta(space)) as rec:  # fixed: the run goes on from trial 3
+        fin = CodesignLoop(rec, space, bowl, settings, FAST_BO, log=lambda s: None).run()
+    assert [t["status"] for t in fin] == ["failed"] * 3 + ["done"] * 7

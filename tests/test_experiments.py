@@ -155,6 +155,7 @@ def test_curves_cli_from_progress_jsonl(tmp_path, capsys):
     assert float(run["standard"]["last_k_mean"]) == pytest.approx(std_v[-100:].mean())
     assert int(run["finetune"]["points"]) == 298 and int(run["finetune"]["iterations"]) == 300
     assert int(run["finetune"]["converged_at"]) < int(run["standard"]["converged_at"])  # fine-tuning is faster
+    assert float(run["finetune"]["train_s"]) == pytest.approx(0.1 * 300)  # collect_s per iteration, none repeated
     gap = [r for r in rows if r["kind"] == "gap"][0]
     want = 100 * (ft[-100:].mean() - std_v[-100:].mean()) / std_v[-100:].mean()
     assert (gap["label"], gap["reference"]) == ("finetune", "standard")

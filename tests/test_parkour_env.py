@@ -48,7 +48,7 @@ def test_obs_groups_and_privileged_contents(env):
     assert torch.allclose(e[:, 8], s.friction)
     assert torch.allclose(e[:, 9:21], s.motor_strength - 1.0)
     assert len({tuple(np.round(x, 4)) for x in env.xi.numpy()}) == N          # spatial DR: all different
-    eta = OmegaConf.to_container(env.cfg.morphology.eta)                       # the paper's PD correction reaches the sim
+    eta = OmegaConf.to_container(env.cfg.morphology.eta)                   # the paper's PD correction reaches the sim
     assert np.allclose(s.pd_scale.numpy(), M.pd_gain_scale(env.xi.numpy().astype(np.float64), eta), atol=1e-5)
     lo, hi = env.cfg.dr.physical.friction
     assert torch.all((s.friction >= lo) & (s.friction <= hi)) and s.friction.std() > 0
@@ -193,3 +193,25 @@ def test_tile_assignment():
     assert lv.tolist() == [0, 1, 2, 0] and col.tolist() == [0, 0, 0, 1]     # evaluation: the whole ladder first
     lv, col = assign_tiles(400, 10, 4, cur, torch.Generator().manual_seed(0), "cpu")
     assert lv.max() == cur.max_init_level and lv.min() == 0 and col.tolist()[:5] == [0, 1, 2, 3, 0]
+
+
+def _buffers(e):
+    out = {k: v.data_ptr() for k, v in vars(e).items() if torch.is_tensor(v)}
+    for name in ("episode_sums", "_stats_first", "_stats_sum", "_obs"):
+        out.update({f"{name}.{k}": v.data_ptr() for k, v in getattr(e, name).items()})
+    for k in ("base_pos", "base_quat", "joint_pos", "joint_vel", "torques", "foot_pos", "foot_contact_force", "xi",
+              "friction", "added_mass", "com_offset", "motor_strength"):
+        out["sim." + k] = getattr(e.sim, k).data_ptr()
+    return out
+
+
+def test_step_updates_buffers_in_place(env):
+    """On CUDA the post-physics and observation phases are replayed graphs: they must never rebind a buffer."""
+    before = _buffers(env)
+    env.episode_length_buf = torch.randint(0, env.max_episode_length, (N,))   # as rsl-rl's init_at_random_ep_len
+    env.episode_length_buf[0] = env.max_episode_length - 1
+    for _ in range(3):
+        env.step(torch.randn(N, 12))
+    env.set_morphology(env.xi.clone())
+    env.reset_eval_stats()
+    assert _buffers(env) == before

@@ -42,6 +42,23 @@ def read_progress(run_dir: Path, metric: str) -> tuple[np.ndarray, np.ndarray]:
     return its, np.array([by_it[i] for i in its], dtype=np.float64)
 
 
+def training_seconds(run_dir: Path) -> float:
+    """Collection + learning time summed over the iterations of progress.jsonl (paper Sec. III-B compares the DR
+    methods' training times); nan without progress.jsonl."""
+    p = Path(run_dir) / "progress.jsonl"
+    if not p.is_file():
+        return math.nan
+    by_it = {}
+    for line in p.read_text().splitlines():
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if "it" in row:
+            by_it[int(row["it"])] = float(row.get("collect_s") or 0.0) + float(row.get("learn_s") or 0.0)
+    return float(sum(by_it.values()))
+
+
 def _accumulator(run_dir: Path):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
@@ -97,14 +114,15 @@ def export_scalars(run_dir: Path, out_csv: Path) -> int:
     return len(rows)
 
 
-def summarize(labels, curves, last_k: int, frac: float, window: int, pairs) -> tuple[list[dict], list[dict]]:
+def summarize(labels, curves, last_k: int, frac: float, window: int, pairs, seconds=None) -> tuple[list, list]:
     runs = []
-    for lab, (its, v, src) in zip(labels, curves):
+    seconds = seconds or [math.nan] * len(labels)
+    for lab, (its, v, src), sec in zip(labels, curves, seconds):
         final = S.last_k_mean(v, last_k)
         runs.append({"label": lab, "source": src, "iterations": int(its[-1] + 1) if its.size else 0,
                      "points": int(v.size), "last_k": int(min(last_k, v.size)), "last_k_mean": final,
                      "max": float(v.max()) if v.size else math.nan,
-                     "converged_at": S.convergence_iteration(its, v, final, frac, window)})
+                     "converged_at": S.convergence_iteration(its, v, final, frac, window), "train_s": sec})
     gaps = []
     for a, b in pairs:
         ra, rb = runs[a], runs[b]
@@ -180,11 +198,13 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--last-k must be >= 1")
     pairs = _pairs(a.pair, labels)
     curves = [read_curve(d, a.metric, a.tag) for d in a.run_dirs]
-    runs, gaps = summarize(labels, curves, a.last_k, float(st["converge_frac"]), int(st["converge_window"]), pairs)
+    runs, gaps = summarize(labels, curves, a.last_k, float(st["converge_frac"]), int(st["converge_window"]), pairs,
+                           [training_seconds(d) for d in a.run_dirs])
 
     for r in runs:
         print(f"{r['label']:>20s}: {r['points']} points ({r['source']}), mean of the last {r['last_k']} "
-              f"{a.metric} = {C.fmt(r['last_k_mean'], 4)}, converging from iteration {r['converged_at']}")
+              f"{a.metric} = {C.fmt(r['last_k_mean'], 4)}, converging from iteration {r['converged_at']}, "
+              f"training time {C.fmt(r['train_s'], 1)} s")
     for g in gaps:
         print(f"{g['run']} vs {g['reference']}: {C.fmt(g['run_mean'], 4)} vs {C.fmt(g['reference_mean'], 4)} "
               f"-> gap {C.fmt(g['gap_pct'])} % (|gap| {C.fmt(g['abs_gap_pct'])} %)")
@@ -194,11 +214,12 @@ def main(argv: list[str] | None = None) -> int:
     csv_path = a.csv or (a.out.with_suffix(".csv") if a.out else None)
     if csv_path:
         rows = [["run", r["label"], "", r["source"], r["iterations"], r["points"], r["last_k"], r["last_k_mean"],
-                 "", "", r["max"], r["converged_at"]] for r in runs]
+                 "", "", r["max"], r["converged_at"], r["train_s"]] for r in runs]
         rows += [["gap", g["run"], g["reference"], "", "", "", a.last_k, g["run_mean"], g["reference_mean"],
-                  g["gap_pct"], "", ""] for g in gaps]
+                  g["gap_pct"], "", "", ""] for g in gaps]
         C.write_csv(csv_path, ["kind", "label", "reference", "source", "iterations", "points", "last_k",
-                               "last_k_mean", "reference_last_k_mean", "gap_pct", "max", "converged_at"], rows)
+                               "last_k_mean", "reference_last_k_mean", "gap_pct", "max", "converged_at", "train_s"],
+                    rows)
         print(f"[curves] {csv_path}")
     if a.export_csv:
         for lab, d in zip(labels, a.run_dirs):

@@ -27,7 +27,12 @@ actor:
   obs_normalization: true
   distribution_cfg:
     class_name: GaussianDistribution
-    init_std: 1.0
+    # EP starts at 1.0.  With the env's only_positive reward clipping, std-1 exploration noise makes the penalties
+    # (action rate, joint acceleration, angular velocity) outweigh the tracking terms on ~98% of steps (measured:
+    # 2% of steps > 0 vs 70% standing still), so the reward is ~0 and the entropy bonus just grows std.  On a CPU
+    # run (64 robots x 24 steps, 150 iterations) std 1.0 gave episode reward 0.0005 -> 0.0002 (std 1.00 -> 1.10),
+    # std 0.5 gave 0.08 -> 0.21.  The clipping, not the sample count, is the cause, so 0.5 is the default everywhere.
+    init_std: 0.5
     std_type: scalar
 critic:
   class_name: MLPModel

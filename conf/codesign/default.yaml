@@ -7,6 +7,9 @@ q: 1                          # candidates per BO round; q > 1 proposes a batch 
 workers: 1                    # candidates of a batch run concurrently (needs candidate_mode=subprocess)
 candidate_mode: inprocess     # inprocess | subprocess (a crash, OOM or hang then only fails that trial)
 candidate_timeout_s: null     # subprocess only: kill a candidate after this long (failed trial)
+reuse_env: true               # inprocess only: one fine-tune and one evaluation simulator for all candidates, its
+                              # build-time state restored before each use (saves ~20 s of env build per candidate on CPU)
+max_consecutive_failures: 5   # stop after this many failed trials in a row (a systematic fault); 0: never
 limits: [0.6, 1.4]            # morphology.bounds must lie inside the generalist's pre-training range
 report: true                  # write report.md + plots at the end
 bo:
@@ -16,7 +19,8 @@ bo:
   raw_samples: 256            # Sobol raw samples to pick the restarts
   mc_samples: 256             # qLogNEI quasi-MC posterior samples
   sequential: true            # q > 1: greedy sequential batch (incremental qLogNEI) instead of joint
-  failed_as_pending: true     # failed ξ enter qLogNEI as pending points: not proposed again and again
+  failed_policy: skip         # failed trials: skip (left out of the GP) | worst (GP sees the worst fitness there:
+                              # steers away from ξ whose fine-tune crashes) | pending (qLogNEI counts them as covered)
 # Merged over the composed config for the two halves of a candidate (e.g. evaluation with more robots).
 finetune: {}
 evaluate:

@@ -2,7 +2,7 @@
 # Composed as codesign=demo experiment=smoke: few robots, small networks, short episodes.
 defaults:
   - default
-n_trials: 10                  # 4 Sobol + 6 qLogNEI trials
+n_trials: 12                  # 4 Sobol + 8 qLogNEI trials
 n_init: 4
 q: 1
 bo:
@@ -17,4 +17,4 @@ demo:
   finetune_iterations: 10     # per candidate (paper: 400)
   num_envs: 4                 # robots per fine-tune
   # Short smoke pretrain (skipped when checkpoints/ ships a *.pt): the generalist every candidate starts from.
-  pretrain_overrides: [experiment=smoke, runner.max_iterations=30]
+  pretrain_overrides: [experiment=smoke, runner.max_iterations=50]
