@@ -22,6 +22,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
+from codesign.dispatch import build_dispatch
 from codesign.fitness import METHODS, ParkourFitness
 from codesign.loop import CodesignLoop, LoopSettings
 from codesign.record import TrialRecord
@@ -69,7 +70,10 @@ def prepare(cfg: DictConfig):
     settings = LoopSettings(n_trials=int(cd.n_trials), n_init=int(cd.n_init), q=int(cd.q),
                             workers=int(cd.get("workers", 1)), seed=int(cfg.get("seed", 0)),
                             max_consecutive_failures=int(cd.get("max_consecutive_failures", 0))).check()
-    if settings.workers > 1 and str(cd.get("candidate_mode", "inprocess")) != "subprocess":
+    if str(cd.get("dispatch", "local")) != "local":
+        # one submitit job (a process of its own) per candidate: the whole q-batch runs at once
+        settings.workers = max(settings.workers, settings.q)
+    elif settings.workers > 1 and str(cd.get("candidate_mode", "inprocess")) != "subprocess":
         # two fine-tunes in one process would share torch / Warp state across threads
         raise CodesignError("codesign.workers > 1 needs codesign.candidate_mode=subprocess")
     checkpoint = resolve_checkpoint(cfg, method)
@@ -95,9 +99,13 @@ def run_codesign(cfg: DictConfig, fitness: Callable | None = None, log: Callable
     space, meta, settings, checkpoint = prepare(cfg)
     cd = cfg.codesign
     run_dir = Path(str(cfg.run_dir)).expanduser().resolve()
-    if fitness is None:
-        fitness = ParkourFitness(cfg, meta["method"], checkpoint, mode=str(cd.get("candidate_mode", "inprocess")),
-                                 timeout_s=cd.get("candidate_timeout_s"), reuse_env=bool(cd.get("reuse_env", False)))
+    dispatched = str(cd.get("dispatch", "local")) != "local"
+    if fitness is None:  # dispatched: each job is a fresh process running one candidate in-process
+        fitness = ParkourFitness(cfg, meta["method"], checkpoint,
+                                 mode="inprocess" if dispatched else str(cd.get("candidate_mode", "inprocess")),
+                                 timeout_s=cd.get("candidate_timeout_s"),
+                                 reuse_env=bool(cd.get("reuse_env", False)) and not dispatched)
+    fitness = build_dispatch(cfg, fitness) or fitness  # codesign.dispatch: submitit jobs (None for local)
     with TrialRecord(run_dir, meta, resume=bool(cfg.get("resume", True))) as record:
         if record.meta.get("checkpoint") != meta["checkpoint"]:
             log(f"[codesign] WARNING: the record's trials used checkpoint {record.meta.get('checkpoint')}, "

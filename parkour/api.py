@@ -12,11 +12,10 @@ import math
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from parkour import jobs
+from parkour import distributed, jobs
 from parkour.jobs import JobError
 
 __all__ = ["JobError", "evaluate", "finetune", "load_config", "pretrain"]
@@ -53,9 +52,12 @@ def pretrain(cfg: DictConfig, run_dir: Path, overrides: list[str] | None = None)
     cfg = _job_cfg(cfg, "pretrain")
     jobs.validate_morphology(cfg, required=False)
     cbs = _callbacks(cfg)
+    cfg, rank = distributed.configure(cfg)  # torchrun: device cuda:LOCAL_RANK, seed + RANK (no-op otherwise)
+    if rank.distributed:
+        cbs.append(distributed.RankShard(rank, cfg.distributed.base_seed))  # this rank's share of Spatial-DR ξ
     out = jobs.train(cfg, Path(run_dir), cfg.get("checkpoint"), overrides=overrides, callbacks=cbs)
     for cb in cbs:
-        out["temporal_dr"] = cb.summary()
+        out["distributed" if isinstance(cb, distributed.RankShard) else "temporal_dr"] = cb.summary()
     return out
 
 

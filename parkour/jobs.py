@@ -23,6 +23,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from rsl_rl.runners import OnPolicyRunner
 from rsl_rl.utils.log_writer import LogWriter
+from parkour.distributed import is_main_process
 from parkour.train_cfg import build_train_cfg
 
 REPO = Path(__file__).resolve().parents[1]
@@ -323,7 +324,9 @@ def train(cfg: DictConfig, run_dir: Path, init_checkpoint: str | None = None, ov
     t0 = time.perf_counter()
     run_dir = Path(run_dir)
     resume = bool(cfg.get("resume", False))
-    claim_run_dir(run_dir, resume)
+    main = is_main_process()  # torchrun: only global rank 0 writes the run dir (parkour/distributed.py)
+    if main:
+        claim_run_dir(run_dir, resume)
     resume_from = None
     if resume:
         ckpts = list_checkpoints(run_dir)
@@ -337,7 +340,7 @@ def train(cfg: DictConfig, run_dir: Path, init_checkpoint: str | None = None, ov
     configure_torch(cfg)
     seed_everything(int(cfg.seed))
     env = build_env(cfg) if env is None else env
-    runner = build_runner(env, cfg, run_dir)
+    runner = build_runner(env, cfg, run_dir if main else None)  # no log dir: no writer, no checkpoints
     if resume_from is not None:
         ckpt = read_checkpoint(resume_from)
         check_compatible(ckpt, resume_from, runner)
@@ -350,7 +353,8 @@ def train(cfg: DictConfig, run_dir: Path, init_checkpoint: str | None = None, ov
         runner.alg.load(init, {"actor": True, "critic": True, "optimizer": False, "iteration": False}, strict=True)
         print(f"[{cfg.job}] actor and critic loaded from {init_checkpoint} (fresh optimizer)", flush=True)
 
-    write_run_files(run_dir, cfg, env, overrides if not resume else None)
+    if main:
+        write_run_files(run_dir, cfg, env, overrides if not resume else None)
     for cb in callbacks:
         cb.attach(runner, cfg)
     total = int(cfg.runner.max_iterations)
@@ -362,13 +366,13 @@ def train(cfg: DictConfig, run_dir: Path, init_checkpoint: str | None = None, ov
         except KeyboardInterrupt:  # SIGINT / SIGTERM (cli): keep the last completed iteration, export, report
             interrupted = True
             it = runner.current_learning_iteration
-            if it is not None:
+            if it is not None and main:
                 runner.save(str(run_dir / f"model_{it}.pt"))
             print(f"[{cfg.job}] interrupted after iteration {it}; resume=true continues from model_{it}.pt",
                   flush=True)
     else:
         print(f"[{cfg.job}] {run_dir} already has {done} of {total} iterations", flush=True)
-    exported = export_policy(runner, run_dir, cfg.runner.export)
+    exported = export_policy(runner, run_dir, cfg.runner.export) if main else {}
     ckpts = list_checkpoints(run_dir)
     return {
         "interrupted": interrupted,

@@ -26,3 +26,24 @@ finetune: {}
 evaluate:
   env:
     num_envs: 256             # N robots in the fitness (paper eq. 2), as evaluate.yaml
+# Where the candidates of a batch run (codesign/dispatch.py, docs/scaling.md). local: as set by candidate_mode above.
+# submitit_local | gpus | slurm: one submitit job per candidate, q of them at once (codesign.workers is raised to q).
+dispatch: local               # local | submitit_local | gpus | slurm
+dispatcher:
+  timeout_min: 120            # per candidate job (codesign.candidate_timeout_s, if set, wins); then a failed trial
+  gpus: null                  # dispatch=gpus: GPU indices of this node, one candidate each (null: all torch sees)
+  gpus_per_job: 0             # dispatch=submitit_local: GPUs per job (0: a CPU job, CUDA_VISIBLE_DEVICES="")
+  results_timeout_s: 15       # after a job ended, how long to wait for its result file (slow shared filesystems)
+  poll_s: 1.0                 # job state polling interval
+  slurm:                      # dispatch=slurm: submitit SlurmExecutor -> sbatch options (null: left out)
+    partition: null
+    time_min: null            # null: dispatcher.timeout_min
+    gpus_per_job: 1           # --gpus-per-node of each candidate job (the job sees its GPU as cuda:0)
+    cpus_per_task: 8
+    mem_gb: null
+    account: null
+    qos: null
+    constraint: null
+    job_name: codesign-candidate
+    setup: []                 # shell lines run before the job (module load ..., source .venv/bin/activate)
+    additional_parameters: {}  # any other sbatch option, e.g. {gres: "gpu:a100:1"}
