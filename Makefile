@@ -5,8 +5,9 @@ VPY     := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed
 ARGS    ?=
 TORCH   ?= torch==2.13.0
+NGPUS   ?= 2
 
-.PHONY: install test test-fast demo pretrain finetune evaluate codesign heatmap report bench stand clean
+.PHONY: install test test-fast demo pretrain pretrain-multigpu finetune evaluate codesign heatmap report bench stand clean
 
 install: $(STAMP)
 
@@ -29,6 +30,10 @@ demo: install
 
 pretrain: install
 	$(VPY) -m parkour.pretrain $(ARGS)
+
+# Multi-GPU pre-training, one process per GPU (docs/scaling.md); env.num_envs is per GPU.
+pretrain-multigpu: install
+	$(VENV)/bin/torchrun --standalone --nproc_per_node=$(NGPUS) -m parkour.pretrain device=cuda $(ARGS)
 
 finetune: install
 	$(VPY) -m parkour.finetune $(ARGS)

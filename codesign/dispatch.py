@@ -15,7 +15,9 @@ then calls ``fitness(xi, trial_dir)`` for each candidate from ``q`` threads; eac
 for it.  The record semantics therefore hold as they are: a job whose fitness raises comes back as a structured
 error (message + the timings it reached), a job that dies (segfault, OOM kill, time limit, scancel, node failure)
 comes back as submitit's UncompletedJobError; both raise here, so the loop records a *failed* trial with its error
-and goes on.  A kill of the co-design process itself leaves the pending lines, and resume re-runs exactly those ξ.
+and goes on.  A kill of the co-design process itself leaves the pending lines, and resume re-runs exactly those ξ
+(first stopping the jobs the killed process left running, cancel_stale_attempts).  A Ctrl-C cancels the in-flight
+jobs (cancel_all, called by the loop) and leaves their trials pending rather than failed (DispatchCancelled).
 Each trial dir gets ``submitit/`` (the job's pickles, stdout, stderr) and ``dispatch.json`` (job id, GPU).
 """
 
@@ -67,6 +69,11 @@ def run_job(fitness: Callable, xi, trial_dir: str) -> dict:
                 **{k: getattr(e, k) for k in TIMING_KEYS if hasattr(e, k)}, **info}
     out.update(info, job_end=time.time())
     return out
+
+
+class DispatchCancelled(BaseException):
+    """The co-design run is being interrupted: the candidate's job was cancelled.  A BaseException, so the loop does
+    not record the trial as failed; it stays in flight (pending) and resume re-runs it."""
 
 
 class GpuPool:
@@ -127,11 +134,8 @@ class SubmititDispatch:
             self.pool = GpuPool(gpus)
         self._live: set = set()
         self._lock = threading.Lock()
-
-    @property
-    def max_parallel(self) -> int | None:
-        """Candidates that can run at once (None: as many as submitted)."""
-        return self.pool.size if self.pool is not None else None
+        self._stopping = threading.Event()
+        self._cancelled: set[str] = set()
 
     def executor(self, folder: Path, gpu: int | None = None):
         import submitit
@@ -162,6 +166,8 @@ class SubmititDispatch:
         from submitit.core.utils import UncompletedJobError
 
         t0 = time.perf_counter()
+        if self._stopping.is_set():  # interrupted while this candidate waited for a GPU: submit nothing
+            raise DispatchCancelled("not submitted: the co-design run is stopping")
         cancel_stale_attempts(trial_dir)
         job = self.executor(trial_dir / "submitit", gpu).submit(run_job, self.inner, [float(v) for v in xi],
                                                                 str(trial_dir))
@@ -173,16 +179,20 @@ class SubmititDispatch:
             self._live.add(job)
         try:
             while not job.done():
+                if self._stopping.is_set():
+                    raise DispatchCancelled(f"{self.mode} job {job.job_id} cancelled")
                 time.sleep(self.poll_s)
             out = job.result()
         except UncompletedJobError as e:  # died without a result: killed, segfault, OOM, time limit, scancel
+            if self._stopping.is_set():
+                raise DispatchCancelled(f"{self.mode} job {job.job_id} cancelled") from None
             elapsed = time.perf_counter() - t0
             tail = " | ".join(str(e).strip().splitlines()[-6:])[-1500:]
             raise DispatchError(f"{self.mode} job {job.job_id} died without a result after {elapsed:.0f} s "
                                 f"(state {job.state}): {tail} (logs: {job.paths.stdout})",
                                 finetune_s=elapsed) from None
         except BaseException:  # KeyboardInterrupt / SystemExit here: do not leave the job computing
-            job.cancel(check=False)
+            self._cancel(job)
             raise
         finally:
             with self._lock:
@@ -194,14 +204,24 @@ class SubmititDispatch:
         return out
 
     def cancel_all(self) -> None:
-        """Cancel the jobs still running (scancel / SIGINT to the local job)."""
+        """The co-design run is interrupted: cancel the jobs still running (scancel / SIGINT to the local job); their
+        trials stay pending (DispatchCancelled), so resume re-runs them."""
+        self._stopping.set()
         with self._lock:
             live = list(self._live)
         for job in live:
-            try:
-                job.cancel(check=False)
-            except Exception:  # noqa: BLE001 - best effort at shutdown
-                pass
+            self._cancel(job)
+
+    def _cancel(self, job) -> None:
+        """Cancel once: a second SIGINT would interrupt the local controller while it waits to SIGKILL its task."""
+        with self._lock:
+            if job.job_id in self._cancelled:
+                return
+            self._cancelled.add(job.job_id)
+        try:
+            job.cancel(check=False)
+        except Exception:  # noqa: BLE001 - best effort at shutdown
+            pass
 
 
 def _local_job_alive(pid: int, folder: str) -> bool:
@@ -231,8 +251,11 @@ def cancel_stale_attempts(trial_dir: Path) -> list[str]:
         if info.get("mode") == "slurm":
             import subprocess
 
-            subprocess.call(["scancel", job_id], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            cancelled.append(job_id)
+            try:
+                subprocess.call(["scancel", job_id], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                cancelled.append(job_id)
+            except OSError:  # no scancel here (resumed off the cluster): nothing to stop from this machine
+                pass
         elif job_id.isdigit() and _local_job_alive(int(job_id), str(info.get("folder"))):
             os.kill(int(job_id), signal.SIGINT)  # as LocalJob.cancel: the controller stops its task (SIGINT, SIGKILL)
             cancelled.append(job_id)

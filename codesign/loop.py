@@ -118,7 +118,11 @@ class CodesignLoop:
                 self.record.append(p)
         if self.s.workers > 1 and len(pendings) > 1:
             with ThreadPoolExecutor(max_workers=min(self.s.workers, len(pendings))) as ex:
-                list(ex.map(self._run_trial, pendings))
+                try:
+                    list(ex.map(self._run_trial, pendings))
+                except BaseException:  # Ctrl-C: stop dispatched jobs (codesign.dispatch) instead of waiting for
+                    getattr(self.fitness, "cancel_all", lambda: None)()  # them; their trials stay pending
+                    raise
         else:
             for p in pendings:
                 self._run_trial(p)

@@ -170,6 +170,7 @@ class ParkourEnv(VecEnv):
         self.ep_return = z(n)
         self._rew, self._spawn_yaw, self._rand_v, self._rand_level = z(n), z(n), z(n), torch.zeros_like(ids)
         self._dones = torch.zeros(n, dtype=torch.bool, device=self.device)
+        self._diverged = torch.zeros(n, dtype=torch.bool, device=self.device)
         self._terminated, self._time_out, self._obs_mask = (torch.zeros_like(self._dones) for _ in range(3))
         self._log_vec = z(len(self.episode_sums) + 4)                         # per-step means over done envs
         self._log_keys = ["rew_" + k for k in self.episode_sums] + ["terrain_level", "goal_fraction", "fell",
@@ -337,9 +338,12 @@ class ParkourEnv(VecEnv):
     # phase 1 (static shapes): after the physics step, before the resets
     def _post_physics(self):
         self._episode_length.add_(1)
+        self._quarantine_diverged()
         st = self._state()
         self._update_goals(st)
         rew, terms = self._rewards(st)
+        rew = rew.masked_fill(self._diverged, 0.0)
+        terms = {k: v.masked_fill(self._diverged, 0.0) for k, v in terms.items()}
         terminated, time_out = self._terminations(st)
         dones = terminated | time_out
         self._rew.copy_(rew)
@@ -352,6 +356,22 @@ class ParkourEnv(VecEnv):
         torch.maximum(self.max_x, st["pos"][:, 0], out=self.max_x)
         self._end_episodes(dones, terminated, st)
         self._begin_episodes(dones)
+
+    def _quarantine_diverged(self) -> None:
+        """Worlds whose physics blew up (non-finite or absurd state, e.g. a solver failure in a pile-up of contacts)
+        must not poison rewards, observations or the height-scan indices: zero their readouts in place (identity
+        attitude), zero their reward and end their episode as a fall; the reset then rewrites their whole state."""
+        s = self.sim
+        fields = (s.base_pos, s.base_quat, s.base_lin_vel, s.base_ang_vel, s.joint_pos, s.joint_vel, s.torques,
+                  s.foot_pos, s.foot_contact_force)
+        ok = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
+        for f in fields:
+            ok &= torch.isfinite(f.reshape(self.num_envs, -1)).all(-1)
+        ok &= s.base_lin_vel.norm(dim=-1).nan_to_num(posinf=float("inf")) < float(self._env.termination.max_base_speed)
+        torch.logical_not(ok, out=self._diverged)
+        for f in fields:
+            f.masked_fill_(self._diverged.view(-1, *([1] * (f.dim() - 1))), 0.0)
+        s.base_quat[:, 3].masked_fill_(self._diverged, 1.0)
 
     def _state(self) -> dict:
         s = self.sim
@@ -417,7 +437,7 @@ class ParkourEnv(VecEnv):
         term = (st["roll"].abs() > float(tc.max_roll)) | (st["pitch"].abs() > float(tc.max_pitch))
         term |= st["pos"][:, 2] < float(tc.min_base_z)
         term |= st["pos"][:, 2] - h < float(tc.min_height_above_terrain)
-        term |= ~torch.isfinite(st["pos"]).all(-1)
+        term |= self._diverged
         time_out = (self._episode_length >= self.max_episode_length) | (self.goal_idx >= self.num_goals)
         return term, time_out & ~term                      # a fall on the last step is a fall, not a time-out
 

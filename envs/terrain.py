@@ -236,8 +236,9 @@ class HeightSampler:
         self.ny, self.nx = self.h.shape
 
     def _frac_index(self, xy: torch.Tensor):
-        u = ((xy[..., 0] - self.x0) / self.res).clamp(0, self.nx - 1.001)
-        v = ((xy[..., 1] - self.y0) / self.res).clamp(0, self.ny - 1.001)
+        # nan_to_num: a NaN position must not become an out-of-range index (NaN.long() is INT64_MIN)
+        u = ((xy[..., 0] - self.x0) / self.res).nan_to_num(0.0).clamp(0, self.nx - 1.001)
+        v = ((xy[..., 1] - self.y0) / self.res).nan_to_num(0.0).clamp(0, self.ny - 1.001)
         return u, v
 
     def heights(self, xy: torch.Tensor) -> torch.Tensor:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import stat
 import subprocess
 import sys
@@ -21,7 +22,7 @@ import pytest
 
 from codesign import bo
 from codesign.config import compose_config
-from codesign.dispatch import SubmititDispatch, _local_job_alive, build_dispatch
+from codesign.dispatch import SubmititDispatch, build_dispatch
 from codesign.fitness import CandidateError
 from codesign.record import TrialRecord, read_record
 from codesign.run import run_codesign
@@ -113,7 +114,8 @@ def test_failed_and_dead_jobs_are_failed_trials_and_resume_neither_repeats_nor_l
 
 # A co-design process whose candidates sleep; the test SIGKILLs it while both jobs of its q=2 batch are in flight.
 KILLED_RUN = r"""
-import sys, time
+import signal, sys, time
+signal.signal(signal.SIGINT, signal.default_int_handler)  # Ctrl-C even when started in the background
 from codesign.config import compose_config
 from codesign.run import run_codesign
 
@@ -125,21 +127,54 @@ run_codesign(compose_config("codesign", sys.argv[1:]), fitness=sleepy)
 """
 
 
-def test_killed_codesign_run_resumes_in_flight_trials_and_stops_their_orphan_jobs(tmp_path):
-    run = tmp_path / "run"
-    args = ["codesign.dispatch=submitit_local", "codesign.q=2", "codesign.n_trials=2", "codesign.n_init=8"]
+def _start_and_stop_run(tmp_path, run, args, sig):
+    """Start a co-design run of sleeping candidates, send it sig once both jobs of its batch are submitted."""
+    log = open(tmp_path / "run.log", "w")  # a file, not a pipe: orphaned jobs inherit it and keep it open
     proc = subprocess.Popen([sys.executable, "-c", KILLED_RUN, *FAST, f"run_dir={run}", *args], cwd=REPO,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                            stdout=log, stderr=subprocess.STDOUT, text=True)
     infos = [run / "trials" / f"000{i}" / "dispatch.json" for i in (0, 1)]
     deadline = time.time() + 180
     while not all(p.exists() for p in infos) and proc.poll() is None and time.time() < deadline:
         time.sleep(0.2)
     time.sleep(0.5)  # dispatch.json is written right after submit; let the controllers start
-    proc.kill()
-    out, _ = proc.communicate()
+    t0 = time.time()
+    proc.send_signal(sig)
+    proc.wait(timeout=60)
+    log.close()
+    out = (tmp_path / "run.log").read_text()
     assert all(p.exists() for p in infos), out[-3000:]
-    jobs = [json.loads(p.read_text()) for p in infos]
-    assert all(_local_job_alive(int(j["job_id"]), j["folder"]) for j in jobs)  # the kill left them computing
+    return [json.loads(p.read_text()) for p in infos], time.time() - t0, out
+
+
+def _alive(jobs):
+    """Per job: is any process of it (the local controller or its task) still running?"""
+    procs = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            procs.append(Path(f"/proc/{pid}/cmdline").read_bytes())
+        except OSError:
+            pass
+    return [any(b"submitit" in c and j["folder"].encode() in c for c in procs) for j in jobs]
+
+
+def test_interrupted_codesign_run_cancels_its_jobs_and_keeps_their_trials_pending(tmp_path):
+    run = tmp_path / "run"
+    args = ["codesign.dispatch=submitit_local", "codesign.q=2", "codesign.n_trials=2", "codesign.n_init=8"]
+    jobs, stop_s, out = _start_and_stop_run(tmp_path, run, args, signal.SIGINT)
+    assert stop_s < 30 and "KeyboardInterrupt" in out, out[-2000:]  # did not wait out the 300 s candidates
+    deadline = time.time() + 20
+    while any(_alive(jobs)) and time.time() < deadline:
+        time.sleep(0.2)
+    assert not any(_alive(jobs))
+    finals, events = _finals(run)
+    assert finals == [] and sorted(e["trial"] for e in events if e["type"] == "pending") == [0, 1]  # in flight
+
+
+def test_killed_codesign_run_resumes_in_flight_trials_and_stops_their_orphan_jobs(tmp_path):
+    run = tmp_path / "run"
+    args = ["codesign.dispatch=submitit_local", "codesign.q=2", "codesign.n_trials=2", "codesign.n_init=8"]
+    jobs, _, _ = _start_and_stop_run(tmp_path, run, args, signal.SIGKILL)
+    assert all(_alive(jobs))  # the kill left them computing
 
     run_codesign(_cfg(run, *args), fitness=slow_bowl, log=lambda s: None)
     finals, events = _finals(run)
@@ -148,9 +183,9 @@ def test_killed_codesign_run_resumes_in_flight_trials_and_stops_their_orphan_job
     pend = {e["trial"]: e["xi"] for e in events if e.get("type") == "pending" and e["attempt"] == 0}
     assert [t["xi"] for t in finals] == [pend[0], pend[1]]  # the same ξ, re-run
     deadline = time.time() + 20
-    while any(_local_job_alive(int(j["job_id"]), j["folder"]) for j in jobs) and time.time() < deadline:
+    while any(_alive(jobs)) and time.time() < deadline:
         time.sleep(0.2)
-    assert not any(_local_job_alive(int(j["job_id"]), j["folder"]) for j in jobs)  # orphans stopped by the retry
+    assert not any(_alive(jobs))  # orphans (controllers and their tasks) stopped by the retry
 
 
 def test_gpus_mode_gives_each_candidate_its_own_gpu(tmp_path):

@@ -112,12 +112,16 @@ def test_rank_shard_gives_the_real_env_its_share(tmp_path):
     assert not (tmp_path / "distributed.json").exists() and shard.summary()["xi_rows"] == [4, 8]
 
 
-def test_two_ranks_sync_weights_and_only_rank0_writes(tmp_path):
+@pytest.mark.parametrize("algo", [
+    ["algo=dreg"],
+    ["algo=ppg", "algo.n_policy_iterations=1"],   # PPG's auxiliary phase all-reduces its gradients too
+], ids=["dreg", "ppg"])
+def test_two_ranks_sync_weights_and_only_rank0_writes(tmp_path, algo):
     """A real torchrun run of 2 processes: rsl-rl's broadcast + all-reduce leave identical weights although the ranks
     saw different experience (seed + rank), and only rank 0's run dir exists."""
     base, out = tmp_path / "runs", tmp_path / "out"
     proc = subprocess.run([str(TORCHRUN), "--standalone", "--nproc_per_node=2", str(REPO / "tests" /
-                           "distributed_worker.py"), str(base), str(out)], cwd=REPO, env=_torchrun_env(),
+                           "distributed_worker.py"), str(base), str(out), *algo], cwd=REPO, env=_torchrun_env(),
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, (proc.stdout + proc.stderr)[-3000:]
     r0, r1 = (json.loads((out / f"rank{r}.json").read_text()) for r in range(2))

@@ -215,3 +215,28 @@ def test_step_updates_buffers_in_place(env):
     env.set_morphology(env.xi.clone())
     env.reset_eval_stats()
     assert _buffers(env) == before
+
+
+def test_diverged_world_is_quarantined_and_reset(env):
+    """A world whose physics blows up (NaN, or an absurd speed) ends as a fall with zero reward and is reset; nothing
+    non-finite reaches the observations, rewards or the height-scan indices (NaN.long() would index out of range)."""
+    sim_step = env.sim.step
+
+    def exploding_step(q):
+        sim_step(q)
+        env.sim.base_pos[1] = float("nan")
+        env.sim.joint_vel[1, 4] = float("inf")
+        env.sim.base_lin_vel[3] = 1e4          # finite but diverged
+
+    env.sim.step = exploding_step
+    try:
+        obs, rew, dones, extras = env.step(torch.zeros(N, 12))
+    finally:
+        env.sim.step = sim_step
+    assert all(torch.isfinite(v).all() for v in obs.values())
+    assert torch.isfinite(rew).all() and rew[1] == 0.0 and rew[3] == 0.0
+    assert dones[1] and dones[3] and not extras["time_outs"][1] and not extras["time_outs"][3]
+    assert torch.isfinite(env.sim.base_pos).all() and torch.isfinite(env.sim.joint_vel).all()
+    assert int(env.episode_length_buf[1]) == 0                                # reset this step
+    obs, rew, dones, _ = env.step(torch.zeros(N, 12))
+    assert torch.isfinite(rew).all() and not dones[1]

@@ -44,6 +44,7 @@ termination:
   max_pitch: 1.5
   min_base_z: -0.25             # world z (terrain floor is 0): fell into a pit (EP)
   min_height_above_terrain: 0.0 # base below the terrain surface under it
+  max_base_speed: 50.0          # m/s; faster (or non-finite) = the physics diverged: the world ends as a fall and resets
 observations:
   history_len: 10
   zero_yaw_in_history: true     # EP masks the yaw entries of the proprio history

@@ -111,6 +111,8 @@ class PPGPPO(GammaRegPPO):
                 loss = aux_loss + self.clone_coef * clone_loss + critic_loss
                 self.aux_optimizer.zero_grad()
                 loss.backward()
+                if self.is_multi_gpu:  # average the auxiliary gradients across ranks, as PPO.update does
+                    self.reduce_parameters()
                 nn.utils.clip_grad_norm_(actor.parameters(), self.max_grad_norm)
                 nn.utils.clip_grad_norm_(critic.parameters(), self.max_grad_norm)
                 self.aux_optimizer.step()
