@@ -65,8 +65,10 @@ class QuadrupedSim:
             self.state_0, self.state_1 = self.model.state(), self.model.state()
             self.control = self.model.control()
             # Contacts buffer (storage only) into which SolverMuJoCo exports its native contacts + forces.
+            # It never runs collision itself, so its triangle-pair buffers stay minimal (the automatic size is
+            # ~474 MiB at 4096 worlds on the H100).
             self.contacts = newton.CollisionPipeline(
-                self.model, rigid_contact_max=self.solver.get_max_contact_count()).contacts()
+                self.model, rigid_contact_max=self.solver.get_max_contact_count(), max_triangle_pairs=1).contacts()
             self.sensor = SensorContact(self.model, sensing_shapes=self._per_world_shapes(lay.foot_collider),
                                         request_contact_attributes=False)
             # trunk / thigh / calf boxes (feet excluded): EP's collision penalty; optional, one more small kernel
