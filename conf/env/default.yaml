@@ -12,7 +12,10 @@ terrain:
   num_cols: 20                  # type columns (types from task.terrain.proportions)
   tile_length: 18.0             # m along +x (running direction)
   tile_width: 4.0               # m along y
-  resolution: 0.05              # m horizontal
+  # m horizontal. 0.1, not EP's 0.05: MuJoCo-Warp keeps at most 50 contacts per box-heightfield pair, and a trunk or
+  # calf box lying on a 5 cm grid exceeds that; the dropped contacts let boxes sink in and the physics diverged
+  # (CPU, 128 random-acting robots x 300 steps: 131-173 diverged world-steps at 0.05 m, 11 at 0.1 m).
+  resolution: 0.1
   vertical_resolution: 0.005    # m, roughness quantisation
   border: 5.0                   # flat border around the grid [m]
   start_platform: 2.5           # flat run-up at the start of every tile [m]
