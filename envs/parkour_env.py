@@ -13,7 +13,7 @@ Observation groups (fresh tensors every call, rsl-rl keeps references):
   critic = policy + [e'_t base lin vel (3), e_t (21)]        -> 684
   e_t = [added mass, CoM offset (3), ξ - 1 (4), friction, motor strength - 1 (12)]
 extras: "time_outs" (N,) bool; "log" (on steps where episodes end): rew_<term> (episode sum / T, mean over the
-  envs done this step), terrain_level, goal_fraction, fell, episodes_done.
+  envs done this step), terrain_level, goal_fraction, fell, diverged (physics blew up), episodes_done.
 Evaluation: reset(), reset_eval_stats(), step ..., episode_stats("first"|"mean") -> STAT_KEYS + "episodes".
 Morphology (cfg.morphology.xi / cfg.dr.mode): a fixed ξ for all worlds if morphology.xi is set; else spatial
 (each world ξ ~ U(bounds)), none (nominal), temporal (all worlds the first of the 81-grid; switch with set_morphology).
@@ -172,9 +172,9 @@ class ParkourEnv(VecEnv):
         self._dones = torch.zeros(n, dtype=torch.bool, device=self.device)
         self._diverged = torch.zeros(n, dtype=torch.bool, device=self.device)
         self._terminated, self._time_out, self._obs_mask = (torch.zeros_like(self._dones) for _ in range(3))
-        self._log_vec = z(len(self.episode_sums) + 4)                         # per-step means over done envs
+        self._log_vec = z(len(self.episode_sums) + 5)                         # per-step means over done envs
         self._log_keys = ["rew_" + k for k in self.episode_sums] + ["terrain_level", "goal_fraction", "fell",
-                                                                     "episodes_done"]
+                                                                     "diverged", "episodes_done"]
         H = int(ec.observations.history_len)
         self.history = z(n, H, O.PROPRIO_DIM)
         self._stats_first = {k: z(n) for k in STAT_KEYS}
@@ -474,7 +474,7 @@ class ParkourEnv(VecEnv):
         inv = 1.0 / nd.clamp(min=1.0)
         logs = [(v * d).sum() * inv / T_s for v in self.episode_sums.values()]
         logs += [self.terrain_levels.float().mean(), (vals["goal_fraction"] * d).sum() * inv,
-                 (vals["fell"] * d).sum() * inv, nd]
+                 (vals["fell"] * d).sum() * inv, (self._diverged.float() * d).sum() * inv, nd]
         self._log_vec.copy_(torch.stack(logs))
         if self.curriculum:
             dist = (st["pos"][:, :2] - self.env_spawn[:, :2]).norm(dim=-1)

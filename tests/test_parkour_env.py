@@ -238,5 +238,6 @@ def test_diverged_world_is_quarantined_and_reset(env):
     assert dones[1] and dones[3] and not extras["time_outs"][1] and not extras["time_outs"][3]
     assert torch.isfinite(env.sim.base_pos).all() and torch.isfinite(env.sim.joint_vel).all()
     assert int(env.episode_length_buf[1]) == 0                                # reset this step
+    assert extras["log"]["diverged"] * extras["log"]["episodes_done"] >= 2    # both counted in the log
     obs, rew, dones, _ = env.step(torch.zeros(N, 12))
     assert torch.isfinite(rew).all() and not dones[1]
