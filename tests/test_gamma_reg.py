@@ -97,24 +97,18 @@ def test_time_out_bootstrap_uses_gamma_reg(scaling):
 
 def _train(algo_name, iters=3, env_reward_scale=None, **algo_kw):
     cfg = algo_cfg(algo_name, **algo_kw)
-    runner = make_runner(**cfg, seed=7)
-    if env_reward_scale is not None:
-        step = runner.env.step
-
-        def scaled_step(a):
-            obs, r, d, e = step(a)
-            return obs, r * env_reward_scale, d, e
-
-        runner.env.step = scaled_step
-    runner.learn(iters)
-    return params(runner.alg.actor), params(runner.alg.critic)
+    return _learn(make_runner(**cfg, seed=7), iters, env_reward_scale)
 
 
 def _train_stock(gamma, iters=3, env_reward_scale=None):
     cfg = algo_cfg("normal")
     algo = {k: v for k, v in cfg["algo"].items() if k not in ("gamma_reg", "reward_scaling")}
     algo.update(class_name="rsl_rl.algorithms:PPO", gamma=gamma)
-    runner = make_runner(algo, cfg["runner"], seed=7)
+    return _learn(make_runner(algo, cfg["runner"], seed=7), iters, env_reward_scale)
+
+
+def _learn(runner, iters, env_reward_scale):
+    """Train `iters` iterations, the env's rewards optionally scaled; the final actor and critic parameters."""
     if env_reward_scale is not None:
         step = runner.env.step
 
