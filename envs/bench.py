@@ -48,6 +48,22 @@ class PhaseTimer:
         self.total[name] = self.total.get(name, 0.0) + time.perf_counter() - t
 
 
+@contextmanager
+def timed_physics(env, timer: PhaseTimer):
+    """Within the block, every QuadrupedSim.step of ``env`` is timed as the phase "physics"."""
+    sim_step = env.sim.step
+
+    def timed_sim_step(q):
+        with timer("physics"):
+            sim_step(q)
+
+    env.sim.step = timed_sim_step
+    try:
+        yield
+    finally:
+        env.sim.step = sim_step
+
+
 def bench_env(env, steps: int, warmup: int) -> dict:
     """env-steps/s of physics alone (QuadrupedSim.step) and of the whole env step with random actions."""
     dev, n = env.device, env.num_envs
@@ -68,21 +84,13 @@ def bench_env(env, steps: int, warmup: int) -> dict:
     _sync(dev)
     free = time.perf_counter() - t
 
-    timer, sim_step = PhaseTimer(dev), env.sim.step
-
-    def timed_sim_step(q):
-        with timer("physics"):
-            sim_step(q)
-
-    env.sim.step = timed_sim_step
-    try:
+    timer = PhaseTimer(dev)
+    with timed_physics(env, timer):
         t = time.perf_counter()
         for _ in range(steps):
             env.step(actions.uniform_(-1, 1))
         _sync(dev)
         split_total = time.perf_counter() - t
-    finally:
-        env.sim.step = sim_step
     physics = timer.total["physics"]
     return {
         "sim_steps_per_s": n * steps / physics_alone,

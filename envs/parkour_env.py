@@ -367,7 +367,7 @@ class ParkourEnv(VecEnv):
         ok = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
         for f in fields:
             ok &= torch.isfinite(f.reshape(self.num_envs, -1)).all(-1)
-        ok &= s.base_lin_vel.norm(dim=-1).nan_to_num(posinf=float("inf")) < float(self._env.termination.max_base_speed)
+        ok &= s.base_lin_vel.norm(dim=-1) < float(self._env.termination.max_base_speed)
         torch.logical_not(ok, out=self._diverged)
         for f in fields:
             f.masked_fill_(self._diverged.view(-1, *([1] * (f.dim() - 1))), 0.0)

@@ -13,7 +13,7 @@ import time
 
 import torch
 
-from envs.bench import PhaseTimer, add_common_args, run
+from envs.bench import PhaseTimer, add_common_args, run, timed_physics
 from parkour import jobs
 
 
@@ -21,16 +21,10 @@ def bench_ppo(env, cfg, iterations: int) -> dict:
     """Full PPO iterations (rollout of num_steps_per_env + update), split: physics, rest of env, policy, update."""
     runner = jobs.build_runner(env, cfg, None)
     alg, dev, steps = runner.alg, env.device, int(cfg.runner.num_steps_per_env)
-    timer, sim_step = PhaseTimer(dev), env.sim.step
-
-    def timed_sim_step(q):
-        with timer("physics"):
-            sim_step(q)
-
+    timer = PhaseTimer(dev)
     obs = env.get_observations().to(runner.device)
     alg.train_mode()
-    env.sim.step = timed_sim_step
-    try:
+    with timed_physics(env, timer):
         for it in range(iterations + 1):  # iteration 0 warms up (allocations, graph capture, cuDNN autotune)
             if it == 1:
                 timer.total.clear()
@@ -48,8 +42,6 @@ def bench_ppo(env, cfg, iterations: int) -> dict:
             with timer("update"):
                 alg.update()
         wall = time.perf_counter() - t0
-    finally:
-        env.sim.step = sim_step
     tot = timer.total
     samples = env.num_envs * steps * iterations
     return {
