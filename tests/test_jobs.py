@@ -172,3 +172,28 @@ def test_temporal_dr_switches_in_place(tmp_path):
     assert out["temporal_dr"]["switches"] == 2
     rows = [json.loads(l) for l in (tmp_path / "tdr" / "progress.jsonl").read_text().splitlines()]
     assert [r["DR/temporal_index"] for r in rows] == [0.0, 27.0, 54.0]
+
+
+def test_ship_strips_the_optimizer_and_the_shipped_policy_fine_tunes(pretrained, tmp_path):
+    from parkour import ship
+
+    run, _ = pretrained
+    section = tmp_path / "ladder.md"
+    section.write_text("**Jump ladder** table here\n")
+    out = ship.ship(run, tmp_path / "shipped", None, "test CPU", [section])
+    model = torch.load(out / "model.pt", weights_only=False)
+    full = torch.load(run / "model_1.pt", weights_only=False)
+    assert "optimizer_state_dict" not in model and model["iter"] == 1
+    for k, v in full["actor_state_dict"].items():
+        assert torch.equal(model["actor_state_dict"][k], v), k
+    assert model["infos"]["algo"] == "dreg" and model["infos"]["shipped"]["from"] == "model_1.pt"
+    text = (out / "MODEL_CARD.md").read_text()
+    assert "γ_reg = 0.97" in text and "4 × 8 per iteration" in text and "test CPU" in text
+    assert text.rstrip().endswith("**Jump ladder** table here")
+    assert (out / "config.yaml").is_file() and (out / "scalars.csv").read_text().startswith("step,wall_time,")
+    # a shipped checkpoint is a fine-tuning start point (fresh optimizer), not a resume point
+    cfg = jobs.with_xi(api._job_cfg(api.load_config("finetune", SMOKE), "finetune"), [1.0, 1.0, 1.0, 1.0])
+    res = jobs.train(cfg, tmp_path / "ft", str(out / "model.pt"), overrides=[])
+    assert res["iterations"] == 2
+    with pytest.raises(jobs.JobError, match="no model_"):
+        ship.ship(tmp_path / "empty", tmp_path / "x", None, "cpu", [])
