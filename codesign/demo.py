@@ -1,6 +1,6 @@
 """``make demo`` / ``python -m codesign.demo [codesign overrides]``: a tiny end-to-end co-design on CPU.
 
-1. the generalist: a checkpoint shipped in ``checkpoints/`` (newest ``*.pt``), else a short smoke pretrain
+1. the generalist: a checkpoint shipped in ``checkpoints/`` (newest ``*.pt``, e.g. ``checkpoints/generalist/model.pt``), else a short smoke pretrain
    (Spatial-DR over ξ, discount-regularized PPO; ``codesign.demo.pretrain_overrides``);
 2. the co-design: ``codesign=demo experiment=smoke``: Sobol + qLogNEI trials, each a short fine-tune of the
    generalist on a handful of identical robots of that ξ, then its evaluation (the real Newton + rsl-rl stack);
@@ -31,8 +31,8 @@ def _hidden_dims(state_dict: dict) -> list[int]:
 
 
 def shipped_checkpoint() -> tuple[str, list[str]] | None:
-    """Newest checkpoints/*.pt and the overrides that give the demo its network layout and algorithm."""
-    ckpts = sorted((REPO_ROOT / "checkpoints").glob("*.pt"), key=lambda p: p.stat().st_mtime)
+    """Newest checkpoints/**/*.pt and the overrides that give the demo its network layout and algorithm."""
+    ckpts = sorted((REPO_ROOT / "checkpoints").rglob("*.pt"), key=lambda p: p.stat().st_mtime)
     for path in reversed(ckpts):
         try:
             import torch

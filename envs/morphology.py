@@ -264,6 +264,16 @@ def nominal_standing_height(xi, q=None, tpl: Template | None = None) -> tuple[fl
     return tpl.foot_radius - world_z, pitch
 
 
+def standing_pose(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(height, pitch) (N,) of nominal_standing_height for every row of xi (N, 4), each distinct ξ computed once.
+    Robots must spawn at this pitch: front and hind legs of different lengths stand the trunk tilted (up to ~0.55
+    rad in the ξ box), and a level spawn at that height pushes one pair of feet deep into the ground."""
+    xi = np.asarray(xi, dtype=np.float64).reshape(-1, 4)
+    uniq, inv = np.unique(np.round(xi, 6), axis=0, return_inverse=True)
+    pose = np.array([nominal_standing_height(x) for x in uniq]).reshape(-1, 2)
+    return pose[inv.reshape(-1), 0], pose[inv.reshape(-1), 1]
+
+
 def xi_hash(xi, digits: int = 6) -> str:
     """Stable short name of a morphology: rounded ξ, hashed (same ξ → same cached URDF across runs)."""
     key = ",".join(f"{v:.{digits}f}" for v in np.asarray(xi, dtype=np.float64).ravel())

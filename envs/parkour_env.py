@@ -73,13 +73,6 @@ def assign_tiles(n: int, rows: int, cols: int, cur_cfg, gen, device):
     return ids % rows, (ids // rows) % cols
 
 
-def _standing_height(xi: np.ndarray) -> np.ndarray:
-    """Analytic trunk height per ξ (unique rows only: fixed-ξ runs compute it once)."""
-    uniq, inv = np.unique(np.round(xi, 6), axis=0, return_inverse=True)
-    h = np.array([morph.nominal_standing_height(x)[0] for x in uniq])
-    return h[inv.reshape(-1)]
-
-
 class _Plain(dict):
     """A config group as plain nested dicts with attribute access: a DictConfig lookup costs ~30 us, and the step
     reads a few dozen settings."""
@@ -127,7 +120,7 @@ class ParkourEnv(VecEnv):
 
         # morphology and the simulation
         xi = initial_xi(cfg, n, self._rng)
-        self._stand_h = torch.as_tensor(_standing_height(xi), **f32)
+        self._stand_h = torch.as_tensor(morph.standing_pose(xi)[0], **f32)
         spawn = self._spawn_pos()
         self.sim = QuadrupedSim(xi, cfg=cfg.sim, device=str(device), heights=ter.heights,
                                 resolution=ter.resolution, origin_xy=ter.origin_xy,
@@ -262,7 +255,7 @@ class ParkourEnv(VecEnv):
                                       (len(ids), 4)))
         xi = morph.validate_xi_batch(xi, morph.validate_bounds(self.cfg.morphology.bounds))
         self.sim.set_morphology(xi, ids)
-        self._stand_h[ids] = torch.as_tensor(_standing_height(xi), dtype=torch.float32, device=self.device)
+        self._stand_h[ids] = torch.as_tensor(morph.standing_pose(xi)[0], dtype=torch.float32, device=self.device)
         mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
         mask[ids] = True
         return self._reset_mask(mask)

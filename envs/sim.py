@@ -25,7 +25,7 @@ import newton
 from newton.sensors import SensorContact
 
 from envs import morphology as morph
-from envs.sim_build import MORPH_FLAGS, build_model, mujoco_per_world, write_morphology, yaw_quat_xyzw
+from envs.sim_build import MORPH_FLAGS, build_model, mujoco_per_world, write_morphology, base_quat_xyzw
 from envs.sim_kernels import pd_torque, read_state
 
 log = logging.getLogger(__name__)
@@ -79,9 +79,11 @@ class QuadrupedSim:
             self._alloc(n, tpl)
             self.xi = torch.as_tensor(xi, dtype=torch.float32, device=self.device)
             self._set_pd_scale(xi, torch.arange(n, device=self.device))
+            height, pitch = morph.standing_pose(xi)
+            self.stand_pitch = torch.as_tensor(pitch, dtype=torch.float32, device=self.device)
             if spawn_pos is None:
                 spawn_pos = np.zeros((n, 3))
-                spawn_pos[:, 2] = [morph.nominal_standing_height(x)[0] + float(c.spawn_clearance) for x in xi]
+                spawn_pos[:, 2] = height + float(c.spawn_clearance)
             ids = torch.arange(n, device=self.device)
             self.reset(ids, torch.as_tensor(spawn_pos, dtype=torch.float32, device=self.device),
                        torch.zeros(n, device=self.device),
@@ -181,7 +183,7 @@ class QuadrupedSim:
             self._graph = None
         # the warm-up and capture advanced the robots by up to two policy steps: restore the initial state
         self.reset(torch.arange(self.num_envs, device=self.device), self._init_pos.clone(), self._init_yaw.clone(),
-                   self._init_q.clone())
+                   self._init_q.clone(), self._init_pitch.clone())
 
     # ------------------------------------------------------------------------------------------------------------
     def step(self, joint_targets: torch.Tensor) -> None:
@@ -196,18 +198,23 @@ class QuadrupedSim:
             else:
                 self._physics()
 
-    def reset(self, env_ids, base_pos, base_yaw, joint_pos) -> None:
+    def reset(self, env_ids, base_pos, base_yaw, joint_pos, base_pitch=None) -> None:
         """Place worlds ``env_ids`` (k,) at base_pos (k, 3) world, yaw (k,), joints (k, 12); zero velocities.
-        On device; other worlds are untouched."""
+        The trunk is pitched by base_pitch (k,), by default each world's standing pitch (``stand_pitch``: the tilt
+        at which its front and hind feet of the default pose touch flat ground together). On device; other worlds
+        are untouched."""
         ids = torch.as_tensor(env_ids, device=self.device, dtype=torch.long)
         base_pos = torch.as_tensor(base_pos, device=self.device, dtype=torch.float32)
         base_yaw = torch.as_tensor(base_yaw, device=self.device, dtype=torch.float32)
         joint_pos = torch.as_tensor(joint_pos, device=self.device, dtype=torch.float32)
+        base_pitch = self.stand_pitch[ids] if base_pitch is None else \
+            torch.as_tensor(base_pitch, device=self.device, dtype=torch.float32)
         if not hasattr(self, "_init_pos"):  # the initial placement, restored after graph capture
             self._init_pos, self._init_yaw, self._init_q = base_pos.clone(), base_yaw.clone(), joint_pos.clone()
+            self._init_pitch = base_pitch.clone()
         jq, jqd, lay = self._jq(), self._jqd(), self.layout
         jq[ids, 0:3] = base_pos
-        jq[ids, 3:7] = yaw_quat_xyzw(base_yaw)
+        jq[ids, 3:7] = base_quat_xyzw(base_yaw, base_pitch)
         jq[ids[:, None], self._q_index_t[None, :]] = joint_pos
         jqd[ids] = 0.0
         self._mask_t.zero_()
@@ -247,6 +254,7 @@ class QuadrupedSim:
             newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0)
             self._read()
         self.xi[ids] = torch.as_tensor(xi, dtype=torch.float32, device=self.device)
+        self.stand_pitch[ids] = torch.as_tensor(morph.standing_pose(xi)[1], dtype=torch.float32, device=self.device)
         self._set_pd_scale(xi, ids)
 
     def _per_env(self, value, n: int, width: int) -> torch.Tensor:

@@ -268,13 +268,13 @@ def mujoco_per_world(solver, lay: Layout, n: int) -> dict:
     return out
 
 
-def yaw_quat_xyzw(yaw):
-    """Quaternion (x, y, z, w) of a rotation by yaw about +z (numpy or torch)."""
-    half = yaw * 0.5
+def base_quat_xyzw(yaw, pitch):
+    """Quaternion (x, y, z, w) of R_z(yaw) R_y(pitch): the trunk yawed, then pitched about its own lateral axis
+    (numpy or torch)."""
     lib = np if isinstance(yaw, np.ndarray | float) else __import__("torch")
-    z = lib.zeros_like(half)
-    return lib.stack([z, z, lib.sin(half), lib.cos(half)], -1)
+    sz, cz, sy, cy = lib.sin(yaw * 0.5), lib.cos(yaw * 0.5), lib.sin(pitch * 0.5), lib.cos(pitch * 0.5)
+    return lib.stack([-sz * sy, cz * sy, sz * cy, cz * cy], -1)
 
 
 __all__ = ["Layout", "MORPH_FLAGS", "build_model", "leg_inertials", "mujoco_per_world", "write_morphology",
-           "yaw_quat_xyzw"]
+           "base_quat_xyzw"]

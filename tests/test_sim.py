@@ -253,3 +253,15 @@ def test_heightfield_terrain_supports_robots_at_its_heights():
     above = sim.base_pos[:, 2].double().numpy() - ground
     assert np.allclose(above, [height_from_joints(sim, k) for k in range(4)], atol=KIN_TOL)
     assert (sim.foot_contact_force[..., 2] > 1.0).all()
+
+
+def test_spawn_tilts_the_trunk_so_all_four_feet_touch_flat_ground(fresh):
+    """Front and hind legs of different lengths stand the trunk pitched: a level spawn at the standing height would
+    put one pair of feet centimetres inside the ground (the contact then explodes)."""
+    pitch = morph.standing_pose(XI)[1]
+    assert pitch.max() - pitch.min() > 0.5  # the corners really need different tilts
+    np.testing.assert_allclose(fresh.stand_pitch.numpy(), pitch, atol=1e-6)
+    feet_z = fresh.foot_pos[:, :, 2].double().numpy()  # spawned 2 cm above the standing height
+    np.testing.assert_allclose(feet_z, morph.template().foot_radius + 0.02, atol=0.003)
+    hold(fresh, 1.0)
+    assert np.isfinite(fresh.joint_vel.numpy()).all() and fresh.joint_vel.abs().max() < 5.0  # settled, no blow-up
