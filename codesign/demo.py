@@ -30,20 +30,27 @@ def _hidden_dims(state_dict: dict) -> list[int]:
     return [w for _, w in ws[:-1]]
 
 
+def layout_overrides(path) -> list[str] | None:
+    """The overrides that give the demo a checkpoint's algorithm and network layout (the demo's smoke config has
+    small networks); None if the file is not a usable checkpoint."""
+    try:
+        import torch
+
+        ck = torch.load(path, map_location="cpu", weights_only=False)
+        actor, critic = _hidden_dims(ck["actor_state_dict"]), _hidden_dims(ck["critic_state_dict"])
+        algo = (ck.get("infos") or {}).get("algo") or "dreg"
+    except Exception as e:  # not usable: say so
+        print(f"[demo] ignoring {path}: {type(e).__name__}: {e}")
+        return None
+    return [f"algo={algo}", f"algo.actor.hidden_dims={actor}", f"algo.critic.hidden_dims={critic}"]
+
+
 def shipped_checkpoint() -> tuple[str, list[str]] | None:
-    """Newest checkpoints/**/*.pt and the overrides that give the demo its network layout and algorithm."""
+    """Newest checkpoints/**/*.pt and its layout overrides."""
     ckpts = sorted((REPO_ROOT / "checkpoints").rglob("*.pt"), key=lambda p: p.stat().st_mtime)
     for path in reversed(ckpts):
-        try:
-            import torch
-
-            ck = torch.load(path, map_location="cpu", weights_only=False)
-            actor, critic = _hidden_dims(ck["actor_state_dict"]), _hidden_dims(ck["critic_state_dict"])
-            algo = (ck.get("infos") or {}).get("algo") or "dreg"
-        except Exception as e:  # not usable: say so and fall back to pretraining
-            print(f"[demo] ignoring {path}: {type(e).__name__}: {e}")
-            continue
-        return str(path), [f"algo={algo}", f"algo.actor.hidden_dims={actor}", f"algo.critic.hidden_dims={critic}"]
+        if (extra := layout_overrides(path)) is not None:
+            return str(path), extra
     return None
 
 
@@ -56,8 +63,10 @@ def main(argv: list[str] | None = None) -> int:
         stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
         root = (REPO_ROOT / str(demo.out_root) / stamp).resolve()
         extra: list[str] = []
-        if base.get("checkpoint"):
-            ckpt = str(base.checkpoint)
+        user = [o.split("=", 1)[1] for o in overrides if o.startswith("checkpoint=")]
+        if user and user[-1] not in ("", "null"):
+            ckpt = user[-1]
+            extra = (layout_overrides(ckpt) or []) if Path(ckpt).is_file() else []
             print(f"[demo] using checkpoint={ckpt}")
         elif (shipped := shipped_checkpoint()) is not None:
             ckpt, extra = shipped

@@ -30,6 +30,8 @@ from codesign.space import CodesignError, SearchSpace
 
 OVERRIDES_NAME = "overrides.json"
 
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
 
 def task_name(cfg: DictConfig) -> str:
     task = cfg.get("task") or {}
@@ -46,6 +48,8 @@ def resolve_checkpoint(cfg: DictConfig, method: str) -> str | None:
     if not ckpt:
         raise CodesignError(f"codesign.method={method} needs checkpoint=PATH to the pretrained generalist")
     path = Path(str(ckpt)).expanduser()
+    if not path.is_absolute() and not path.is_file() and (REPO_ROOT / path).is_file():
+        path = REPO_ROOT / path  # the shipped default (checkpoints/...) from any working directory
     if not path.is_file():
         raise CodesignError(f"checkpoint {path} does not exist")
     try:  # an unreadable checkpoint would fail every trial: say so once, up front

@@ -61,6 +61,9 @@ def _run(job: str, argv: list[str]) -> int:
 
 
 def _raise_interrupt(signum, frame):
+    # The first SIGTERM stops training; repeats (`timeout` and a pkill both signalling, a scheduler's retries) are
+    # ignored from here on, or they would cut the save of the last iteration short.
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     raise KeyboardInterrupt
 
 

@@ -31,15 +31,19 @@ def strip_checkpoint(src: Path, dst: Path, note: dict) -> dict:
     return ckpt
 
 
-def summary(run_dir: Path) -> dict:
-    """Iterations, training seconds and the final reward of run_dir's progress.jsonl."""
-    from codesign.experiments.curves import read_progress, training_seconds
+def summary(run_dir: Path, upto: int) -> dict:
+    """Training seconds and the final reward of run_dir's progress.jsonl, up to iteration ``upto`` (the shipped one;
+    a run may have logged a few more before it was stopped)."""
+    from codesign.experiments.curves import read_progress
 
     its, rew = read_progress(run_dir, "mean_reward")
-    _, ep_len = read_progress(run_dir, "mean_episode_length")
+    len_its, ep_len = read_progress(run_dir, "mean_episode_length")
+    rew, ep_len = rew[its <= upto], ep_len[len_its <= upto]
+    rows = [json.loads(line) for line in (run_dir / "progress.jsonl").read_text().splitlines() if line.strip()]
+    secs = {int(r["it"]): float(r.get("collect_s") or 0.0) + float(r.get("learn_s") or 0.0) for r in rows
+            if int(r["it"]) <= upto}
     last = slice(-min(50, len(rew)), None) if len(rew) else slice(0, 0)
-    return {"iterations_logged": int(its[-1]) + 1 if len(its) else 0,
-            "training_s": training_seconds(run_dir),
+    return {"training_s": float(sum(secs.values())),
             "final_mean_reward": float(np.mean(rew[last])) if len(rew) else float("nan"),
             "final_mean_episode_length": float(np.mean(ep_len[last])) if len(ep_len) else float("nan")}
 
@@ -76,7 +80,10 @@ def ship(run_dir: Path, out: Path, iteration: int | None, device_name: str, sect
         raise jobs.JobError(f"not found: {missing[0]}")
     texts = [Path(p).read_text() for p in sections]  # read everything before writing anything
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
-    stats = summary(run_dir)
+    if not src.is_file():
+        raise jobs.JobError(f"checkpoint not found: {src}")
+    it = int(jobs.read_checkpoint(src).get("iter", -1))
+    stats = summary(run_dir, it)
     out.mkdir(parents=True, exist_ok=True)
     ckpt = strip_checkpoint(src, out / "model.pt", {"from": src.name, "device": device_name, **stats})
     for name in ("config.yaml", "overrides.json"):

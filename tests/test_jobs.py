@@ -197,3 +197,34 @@ def test_ship_strips_the_optimizer_and_the_shipped_policy_fine_tunes(pretrained,
     assert res["iterations"] == 2
     with pytest.raises(jobs.JobError, match="no model_"):
         ship.ship(tmp_path / "empty", tmp_path / "x", None, "cpu", [])
+
+
+def test_sigterm_saves_the_last_iteration_and_a_second_one_is_ignored(tmp_path):
+    run = tmp_path / "term"
+    proc = _python_m("pretrain", [*SMOKE, "runner.max_iterations=500", "runner.save_interval=1000",
+                                  f"hydra.run.dir={run}"])
+    deadline = time.time() + 240
+    while not (run / "progress.jsonl").exists() or len((run / "progress.jsonl").read_text().splitlines()) < 3:
+        assert proc.poll() is None and time.time() < deadline
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    proc.send_signal(signal.SIGTERM)
+    out, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 130, out[-2000:]
+    last_logged = json.loads((run / "progress.jsonl").read_text().splitlines()[-1])["it"]
+    assert jobs.list_checkpoints(run)[-1].name == f"model_{last_logged}.pt" and last_logged >= 2
+    assert f"interrupted after iteration {last_logged}" in out
+    assert (run / "exported" / "policy.pt").is_file()
+
+
+def test_after_the_first_sigterm_further_ones_are_ignored():
+    previous = signal.signal(signal.SIGTERM, cli._raise_interrupt)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5)
+        os.kill(os.getpid(), signal.SIGTERM)  # raised KeyboardInterrupt here, mid-save, before the fix
+        time.sleep(0.2)
+        assert signal.getsignal(signal.SIGTERM) == signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGTERM, previous)
