@@ -1,7 +1,8 @@
 """``make demo`` / ``python -m codesign.demo [codesign overrides]``: a tiny end-to-end co-design on CPU.
 
-1. the generalist: a checkpoint shipped in ``checkpoints/`` (newest ``*.pt``, e.g. ``checkpoints/generalist/model.pt``), else a short smoke pretrain
-   (Spatial-DR over ξ, discount-regularized PPO; ``codesign.demo.pretrain_overrides``);
+1. the generalist: a checkpoint shipped in ``checkpoints/`` (newest ``**/*.pt``, e.g.
+   ``checkpoints/generalist/model.pt``), else a short smoke pretrain (Spatial-DR over ξ, discount-regularized
+   PPO; ``codesign.demo.pretrain_overrides``);
 2. the co-design: ``codesign=demo experiment=smoke``: Sobol + qLogNEI trials, each a short fine-tune of the
    generalist on a handful of identical robots of that ξ, then its evaluation (the real Newton + rsl-rl stack);
 3. the report (report.md, best_so_far.png, xi_pairs.png); its path is the last line printed.

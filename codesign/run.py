@@ -23,14 +23,12 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
 from codesign.dispatch import build_dispatch
-from codesign.fitness import METHODS, ParkourFitness
+from codesign.fitness import METHODS, REPO_ROOT, ParkourFitness
 from codesign.loop import CodesignLoop, LoopSettings
 from codesign.record import TrialRecord
 from codesign.space import CodesignError, SearchSpace
 
 OVERRIDES_NAME = "overrides.json"
-
-REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
 def task_name(cfg: DictConfig) -> str:

@@ -120,11 +120,11 @@ class ParkourEnv(VecEnv):
 
         # morphology and the simulation
         xi = initial_xi(cfg, n, self._rng)
-        self._stand_h = torch.as_tensor(morph.standing_pose(xi)[0], **f32)
-        spawn = self._spawn_pos()
+        pose = morph.standing_pose(xi)  # computed once, then owned (and kept current) by the sim
+        spawn = self._spawn_pos(torch.as_tensor(pose[0], **f32))
         self.sim = QuadrupedSim(xi, cfg=cfg.sim, device=str(device), heights=ter.heights,
-                                resolution=ter.resolution, origin_xy=ter.origin_xy,
-                                spawn_pos=spawn.cpu().numpy(), eta=OmegaConf.to_container(cfg.morphology.eta))
+                                resolution=ter.resolution, origin_xy=ter.origin_xy, spawn_pos=spawn.cpu().numpy(),
+                                stand_pose=pose, eta=OmegaConf.to_container(cfg.morphology.eta))
         self.dt = self.step_dt = self.sim.policy_dt
         self.max_episode_length = int(math.ceil(float(ec.episode_length_s) / self.dt))
         self._episode_length = torch.zeros(n, dtype=torch.long, device=self.device)
@@ -202,10 +202,12 @@ class ParkourEnv(VecEnv):
     def num_obs(self) -> dict:
         return {k: v.shape[1] for k, v in self._obs.items()}
 
-    def _spawn_pos(self):
-        """(N, 3) spawn point of every env on its current tile, at its ξ's standing height above the terrain."""
+    def _spawn_pos(self, stand_height=None):
+        """(N, 3) spawn point of every env on its current tile, at its ξ's standing height (default the sim's
+        ``stand_height``) above the terrain."""
         xy = self.tile_spawn[self.terrain_levels, self.terrain_cols]
-        z = self.sampler.heights(xy) + self._stand_h + float(self._env.spawn.height_margin)
+        h = self.sim.stand_height if stand_height is None else stand_height
+        z = self.sampler.heights(xy) + h + float(self._env.spawn.height_margin)
         return torch.cat([xy, z[:, None]], dim=-1)
 
     def _uniform(self, lo_hi, *shape):
@@ -255,7 +257,6 @@ class ParkourEnv(VecEnv):
                                       (len(ids), 4)))
         xi = morph.validate_xi_batch(xi, morph.validate_bounds(self.cfg.morphology.bounds))
         self.sim.set_morphology(xi, ids)
-        self._stand_h[ids] = torch.as_tensor(morph.standing_pose(xi)[0], dtype=torch.float32, device=self.device)
         mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
         mask[ids] = True
         return self._reset_mask(mask)

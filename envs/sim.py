@@ -40,7 +40,8 @@ class QuadrupedSim:
     BODY_CONTACT_NAMES = ("trunk",) + tuple(f"{leg}_{part}" for leg in morph.LEGS for part in ("thigh", "calf"))
 
     def __init__(self, xi, *, cfg, device: str = "cpu", heights=None, resolution: float = 0.05,
-                 origin_xy=(0.0, 0.0), spawn_pos=None, eta=None):
+                 origin_xy=(0.0, 0.0), spawn_pos=None, stand_pose=None, eta=None):
+        """stand_pose: (height (N,), pitch (N,)) of morphology.standing_pose(xi), if the caller already has it."""
         self.cfg = cfg if isinstance(cfg, DictConfig) else OmegaConf.create(dict(cfg))
         c = self.cfg
         xi = morph.validate_xi_batch(xi, morph.PHYSICAL_LIMITS)
@@ -79,7 +80,8 @@ class QuadrupedSim:
             self._alloc(n, tpl)
             self.xi = torch.as_tensor(xi, dtype=torch.float32, device=self.device)
             self._set_pd_scale(xi, torch.arange(n, device=self.device))
-            height, pitch = morph.standing_pose(xi)
+            height, pitch = morph.standing_pose(xi) if stand_pose is None else stand_pose
+            self.stand_height = torch.as_tensor(height, dtype=torch.float32, device=self.device)
             self.stand_pitch = torch.as_tensor(pitch, dtype=torch.float32, device=self.device)
             if spawn_pos is None:
                 spawn_pos = np.zeros((n, 3))
@@ -254,7 +256,9 @@ class QuadrupedSim:
             newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0)
             self._read()
         self.xi[ids] = torch.as_tensor(xi, dtype=torch.float32, device=self.device)
-        self.stand_pitch[ids] = torch.as_tensor(morph.standing_pose(xi)[1], dtype=torch.float32, device=self.device)
+        height, pitch = morph.standing_pose(xi)
+        self.stand_height[ids] = torch.as_tensor(height, dtype=torch.float32, device=self.device)
+        self.stand_pitch[ids] = torch.as_tensor(pitch, dtype=torch.float32, device=self.device)
         self._set_pd_scale(xi, ids)
 
     def _per_env(self, value, n: int, width: int) -> torch.Tensor:

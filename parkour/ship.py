@@ -22,13 +22,11 @@ import yaml
 from parkour import jobs
 
 
-def strip_checkpoint(src: Path, dst: Path, note: dict) -> dict:
-    """Write src without its optimizer state to dst; infos['shipped'] records where it came from."""
-    ckpt = jobs.read_checkpoint(src)
-    ckpt.pop("optimizer_state_dict", None)
+def strip_checkpoint(ckpt: dict, dst: Path, note: dict) -> None:
+    """Write the checkpoint without its optimizer state to dst; infos['shipped'] records where it came from."""
+    ckpt = {k: v for k, v in ckpt.items() if k != "optimizer_state_dict"}
     ckpt["infos"] = {**(ckpt.get("infos") or {}), "shipped": note}
     torch.save(ckpt, dst)
-    return ckpt
 
 
 def summary(run_dir: Path, upto: int) -> dict:
@@ -36,14 +34,13 @@ def summary(run_dir: Path, upto: int) -> dict:
     a run may have logged a few more before it was stopped)."""
     from codesign.experiments.curves import read_progress
 
-    its, rew = read_progress(run_dir, "mean_reward")
-    len_its, ep_len = read_progress(run_dir, "mean_episode_length")
-    rew, ep_len = rew[its <= upto], ep_len[len_its <= upto]
-    rows = [json.loads(line) for line in (run_dir / "progress.jsonl").read_text().splitlines() if line.strip()]
-    secs = {int(r["it"]): float(r.get("collect_s") or 0.0) + float(r.get("learn_s") or 0.0) for r in rows
-            if int(r["it"]) <= upto}
+    def upto_it(metric):
+        its, v = read_progress(run_dir, metric)
+        return v[its <= upto]
+
+    rew, ep_len = upto_it("mean_reward"), upto_it("mean_episode_length")
     last = slice(-min(50, len(rew)), None) if len(rew) else slice(0, 0)
-    return {"training_s": float(sum(secs.values())),
+    return {"training_s": float(upto_it("collect_s").sum() + upto_it("learn_s").sum()),
             "final_mean_reward": float(np.mean(rew[last])) if len(rew) else float("nan"),
             "final_mean_episode_length": float(np.mean(ep_len[last])) if len(ep_len) else float("nan")}
 
@@ -80,12 +77,11 @@ def ship(run_dir: Path, out: Path, iteration: int | None, device_name: str, sect
         raise jobs.JobError(f"not found: {missing[0]}")
     texts = [Path(p).read_text() for p in sections]  # read everything before writing anything
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
-    if not src.is_file():
-        raise jobs.JobError(f"checkpoint not found: {src}")
-    it = int(jobs.read_checkpoint(src).get("iter", -1))
+    ckpt = jobs.read_checkpoint(src)
+    it = int(ckpt.get("iter", -1))
     stats = summary(run_dir, it)
     out.mkdir(parents=True, exist_ok=True)
-    ckpt = strip_checkpoint(src, out / "model.pt", {"from": src.name, "device": device_name, **stats})
+    strip_checkpoint(ckpt, out / "model.pt", {"from": src.name, "device": device_name, **stats})
     for name in ("config.yaml", "overrides.json"):
         if (run_dir / name).is_file():
             shutil.copy2(run_dir / name, out / name)
@@ -98,7 +94,7 @@ def ship(run_dir: Path, out: Path, iteration: int | None, device_name: str, sect
         curves.plot(["generalist"], [(its, rew, "progress.jsonl")], out / "reward_curve.png", smooth=10,
                     ylabel="mean episode return", title=f"{cfg['job']}: {cfg['task']['name']}, "
                                                          f"{cfg['env']['num_envs']} robots, {device_name}")
-    (out / "MODEL_CARD.md").write_text(card(cfg, int(ckpt.get("iter", -1)), stats, device_name, texts, src))
+    (out / "MODEL_CARD.md").write_text(card(cfg, it, stats, device_name, texts, src))
     return out
 
 

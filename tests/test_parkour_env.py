@@ -103,7 +103,7 @@ def test_waypoint_reached_advances_goal(env):
     env.reset()
     g0 = env.env_goals[1, 0]
     ids = torch.tensor([1])
-    z = env.sampler.heights(g0[None]) + env._stand_h[1] + 0.02
+    z = env.sampler.heights(g0[None]) + env.sim.stand_height[1] + 0.02
     env.sim.reset(ids, torch.cat([g0, z])[None], torch.zeros(1), env.q0[None])  # stand on the first waypoint
     env.step(torch.zeros(N, 12))
     assert env.goal_idx[1] == 1 and env.goal_idx[2] == 0
@@ -175,7 +175,7 @@ def test_last_waypoint_is_a_time_out_and_promotes(env):
     env.reset_eval_stats()
     G = env.num_goals
     last = env.env_goals[1, G - 1]
-    z = env.sampler.heights(last[None]) + env._stand_h[1] + 0.02
+    z = env.sampler.heights(last[None]) + env.sim.stand_height[1] + 0.02
     env.sim.reset(torch.tensor([1]), torch.cat([last, z])[None], torch.zeros(1), env.q0[None])
     env.goal_idx[1] = G - 1
     _, _, dones, extras = env.step(torch.zeros(N, 12))
