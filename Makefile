@@ -7,7 +7,7 @@ ARGS    ?=
 TORCH   ?= torch==2.13.0
 NGPUS   ?= 2
 
-.PHONY: install test test-fast demo pretrain pretrain-multigpu finetune evaluate codesign heatmap report bench stand clean
+.PHONY: install test test-fast demo pretrain pretrain-multigpu finetune evaluate codesign heatmap offline report bench stand clean
 
 install: $(STAMP)
 
@@ -46,6 +46,10 @@ codesign: install
 
 heatmap: install
 	$(VPY) -m codesign.heatmap $(ARGS)
+
+# The offline co-design baselines' policy (Offline-PCODP: offline.method=offline_pcodp; EAT: offline.method=eat).
+offline: install
+	$(VPY) -m codesign.offline $(ARGS)
 
 report: install
 	$(VPY) -m codesign.report $(ARGS)

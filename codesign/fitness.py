@@ -3,6 +3,8 @@
 ``ours``          fine-tune from the pretrained checkpoint on ξ (parkour.api.finetune), evaluate the result.
 ``online_pcodp``  evaluate the pretrained ξ-conditioned generalist on ξ as it is (Online-PCODP, Bjelonic 2023).
 ``scratch``       standard training from scratch on ξ, then evaluate (the paper's "Standard Training"; costly).
+``offline_pcodp`` evaluate a TD3-BC policy learned offline from experts' data (Chen 2023; ``python -m codesign.offline``).
+``eat``           evaluate a ξ-conditioned Decision Transformer learned from the same kind of data (Yu 2023).
 
 A candidate runs in this process or in a child process (``codesign.candidate_mode``). In a child, a segfault, an
 out-of-memory kill or a hang (``codesign.candidate_timeout_s``) only fails that trial; the child dies with us
@@ -25,7 +27,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from codesign.space import CodesignError
 
-METHODS = ("ours", "online_pcodp", "scratch")
+METHODS = ("ours", "online_pcodp", "scratch", "offline_pcodp", "eat")
+EVALUATE_ONLY = ("online_pcodp", "offline_pcodp", "eat")  # the checkpoint is evaluated on ξ as it is
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -82,7 +85,8 @@ def evaluate_candidate(cfg: DictConfig, xi: np.ndarray, method: str, checkpoint:
                        envs: EnvCache | None = None) -> dict:
     """Fine-tune (per method) and evaluate one ξ in this process. Returns the loop's result dict.
     ``envs``: reuse simulators across calls (in-process runs) instead of building two per candidate."""
-    from parkour import api  # imported late: the loop and its tests never need the simulator
+    from codesign.offline import policy as policies  # imported late: the loop and its tests never need the simulator
+    from parkour import api
 
     trial_dir = Path(trial_dir)
     xi_list = [float(v) for v in np.asarray(xi).ravel()]
@@ -101,13 +105,13 @@ def evaluate_candidate(cfg: DictConfig, xi: np.ndarray, method: str, checkpoint:
             raise CandidateError(f"fine-tune failed: {type(e).__name__}: {e}", finetune_s=time.perf_counter() - t0) from e
         ft_s = time.perf_counter() - t0
         policy, iterations = str(ft["checkpoint"]), int(ft.get("iterations", 0))
-    elif method != "online_pcodp":
+    elif method not in EVALUATE_ONLY:
         raise CodesignError(f"codesign.method must be one of {METHODS}, got {method!r}")
     t1 = time.perf_counter()
     try:
         ev_cfg = _with(cfg, cd.get("evaluate"))
         env = None if envs is None else envs.get("evaluate", ev_cfg, xi_list)
-        ev = api.evaluate(ev_cfg, xi_list, policy, out_json=trial_dir / "eval.json", env=env)
+        ev = policies.evaluate(ev_cfg, xi_list, policy, out_json=trial_dir / "eval.json", env=env)
     except Exception as e:
         if envs is not None:
             envs.drop("evaluate")

@@ -2,8 +2,9 @@
 
 A 9 × 9 grid (``heatmap.grid`` = [lo, hi, n]): the front legs' value v_F = ξ_FT = ξ_FS on the x axis, the hind legs'
 v_H = ξ_HT = ξ_HS on the y axis, i.e. ξ = [v_F, v_F, v_H, v_H]. Every cell is the evaluation of the given policy on
-that ξ (the generalist as is, like Online-PCODP in Fig. 6(a)), or, with ``heatmap.finetune=true``, of the policy
-fine-tuned on that ξ first (Fig. 6(d), ours). Written to ``out_dir``: heatmap.csv, heatmap.png and the record
+that ξ (the generalist as is, like Online-PCODP in Fig. 6(a); an offline baseline's model of
+``python -m codesign.offline``, Fig. 6(b, c)), or, with ``heatmap.finetune=true``, of the policy fine-tuned on that
+ξ first (Fig. 6(d), ours). Written to ``out_dir``: heatmap.csv, heatmap.png and the record
 trials.jsonl the two are rebuilt from; rerunning the command resumes, re-evaluating no finished cell.
 """
 
@@ -122,14 +123,32 @@ def write_outputs(out_dir: Path, title: str | None = None) -> tuple[Path, Path]:
     return csv_path, png
 
 
+def _evaluate_method(checkpoint) -> str:
+    """online_pcodp for a PPO generalist; offline_pcodp / eat for a model of python -m codesign.offline (Fig. 6(b, c))."""
+    from codesign.fitness import REPO_ROOT
+    from codesign.offline.policy import KINDS, OfflineCheckpointError, read_offline
+
+    if checkpoint:
+        path = Path(str(checkpoint)).expanduser()
+        path = path if path.is_file() or path.is_absolute() else REPO_ROOT / path
+        try:
+            ck = read_offline(path) if path.is_file() else None
+        except OfflineCheckpointError:
+            ck = None  # resolve_checkpoint says what is wrong with it
+        if ck is not None:
+            return next(m for m, k in KINDS.items() if k == ck["offline_kind"])
+    return "online_pcodp"
+
+
 def run_heatmap(cfg: DictConfig, fitness: Callable | None = None, log: Callable[[str], None] = print) -> Path:
     hm = cfg.heatmap
     values = grid_values(hm.grid, hm.get("limits") or (0.6, 1.4))
     finetune = bool(hm.finetune)
-    method = "ours" if finetune else "online_pcodp"
+    method = "ours" if finetune else _evaluate_method(cfg.get("checkpoint"))
     checkpoint = resolve_checkpoint(cfg, method)
     space = SearchSpace(float(values[0]), float(values[-1]))
-    meta = {"task": task_name(cfg), "bounds": space.bounds, "method": "finetuned" if finetune else "generalist",
+    label = "finetuned" if finetune else "generalist" if method == "online_pcodp" else method
+    meta = {"task": task_name(cfg), "bounds": space.bounds, "method": label,
             "xi_names": list(space.names), "grid": len(values), "checkpoint": checkpoint}
     out_dir = Path(str(cfg.get("out_dir") or f"runs/heatmap/{meta['task']}-{meta['method']}")).expanduser().resolve()
     if fitness is None:

@@ -40,6 +40,9 @@ def task_name(cfg: DictConfig) -> str:
 
 
 def resolve_checkpoint(cfg: DictConfig, method: str) -> str | None:
+    """The checkpoint ``method`` needs, as an absolute path, checked up front (an unreadable or wrong kind of
+    checkpoint would fail every trial): an rsl-rl generalist for ours / online_pcodp, an offline model of the
+    matching kind (python -m codesign.offline) for offline_pcodp / eat."""
     ckpt = cfg.get("checkpoint")
     if method == "scratch":
         return None
@@ -50,13 +53,24 @@ def resolve_checkpoint(cfg: DictConfig, method: str) -> str | None:
         path = REPO_ROOT / path  # the shipped default (checkpoints/...) from any working directory
     if not path.is_file():
         raise CodesignError(f"checkpoint {path} does not exist")
-    try:  # an unreadable checkpoint would fail every trial: say so once, up front
+    try:
+        from codesign.offline.policy import KINDS, OfflineCheckpointError, read_offline
         from parkour.jobs import JobError, read_checkpoint
-    except ImportError:
+    except ImportError:  # the loop's tests run without the simulator
         return str(path.resolve())
     try:
-        read_checkpoint(path)
-    except JobError as e:
+        offline = read_offline(path)
+        if method in KINDS:
+            if offline is None or offline["offline_kind"] != KINDS[method]:
+                raise CodesignError(f"codesign.method={method} needs a {KINDS[method]} model from `python -m "
+                                    f"codesign.offline offline.method={method}`; {path} is not one")
+        elif offline is not None:
+            raise CodesignError(f"{path} is an offline {offline['offline_kind']} model; codesign.method={method} "
+                                f"needs an rsl-rl generalist (for this model use codesign.method="
+                                f"{next(m for m, k in KINDS.items() if k == offline['offline_kind'])})")
+        else:
+            read_checkpoint(path)
+    except (JobError, OfflineCheckpointError) as e:
         raise CodesignError(str(e)) from None
     return str(path.resolve())
 

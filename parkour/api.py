@@ -99,24 +99,33 @@ def _stats_summary(stats: dict, n: int) -> dict:
     return out
 
 
-def evaluate(cfg: DictConfig, xi, checkpoint: str, out_json: Path | None = None, env=None) -> dict:
+def evaluate(cfg: DictConfig, xi, checkpoint: str, out_json: Path | None = None, env=None, make_policy=None) -> dict:
     """The paper's fitness (eq. 4): cfg.env.num_envs robots of morphology ``xi`` run one full episode each with the
-    deterministic (mean) action of ``checkpoint``'s actor (``env``: an existing ParkourEnv to reuse).  Returns (and writes to out_json) dict(mean_return,
-    stderr, goals_reached, falls, episodes, farthest_gap, highest_platform, ...)."""
+    deterministic (mean) action of ``checkpoint``'s actor (``env``: an existing ParkourEnv to reuse).  Returns (and
+    writes to out_json) dict(mean_return, stderr, goals_reached, falls, episodes, farthest_gap, highest_platform, ...).
+
+    ``make_policy(env) -> policy``: a policy that is not an rsl-rl checkpoint (the offline co-design baselines,
+    codesign.offline); ``policy(obs) -> actions``, and ``policy.observe(rewards, dones)`` after each step if it has
+    one (a decision transformer conditions on the rewards so far)."""
     t0 = time.perf_counter()
     cfg = jobs.with_xi(_job_cfg(cfg, "evaluate"), xi)
     xi_arr = jobs.validate_morphology(cfg, required=True)
     if not checkpoint:
         raise JobError("evaluate needs checkpoint=PATH")
-    ckpt = jobs.read_checkpoint(checkpoint)
-    jobs.precheck_algo(ckpt, checkpoint, cfg)
+    if make_policy is None:
+        ckpt = jobs.read_checkpoint(checkpoint)
+        jobs.precheck_algo(ckpt, checkpoint, cfg)
     jobs.configure_torch(cfg)
     jobs.seed_everything(int(cfg.seed))
     env = jobs.build_env(cfg) if env is None else _reuse(env, xi_arr)
-    runner = jobs.build_runner(env, cfg, None)
-    jobs.check_compatible(ckpt, checkpoint, runner, need_critic=False)
-    runner.alg.load(ckpt, {"actor": True, "critic": False, "optimizer": False, "iteration": False}, strict=True)
-    policy = runner.get_inference_policy(device=str(env.device))
+    if make_policy is None:
+        runner = jobs.build_runner(env, cfg, None)
+        jobs.check_compatible(ckpt, checkpoint, runner, need_critic=False)
+        runner.alg.load(ckpt, {"actor": True, "critic": False, "optimizer": False, "iteration": False}, strict=True)
+        policy = runner.get_inference_policy(device=str(env.device))
+    else:
+        policy = make_policy(env)
+    observe = getattr(policy, "observe", None)
 
     n = env.num_envs
     ev = cfg.get("evaluate") or {}
@@ -126,7 +135,9 @@ def evaluate(cfg: DictConfig, xi, checkpoint: str, out_json: Path | None = None,
     steps = 0
     with torch.inference_mode():
         while steps < max_steps:
-            obs, _, _, _ = env.step(policy(obs))
+            obs, rew, dones, _ = env.step(policy(obs))
+            if observe is not None:
+                observe(rew, dones)
             steps += 1
             if bool((env.episode_stats()["episodes"] > 0).all()):
                 break

@@ -35,9 +35,13 @@ def parse_overrides(items: list[str]) -> list[str]:
 
 
 def checkpoint_algo(path: str) -> str | None:
-    """The algorithm a checkpoint was trained with (its embedded job metadata), or None."""
+    """The algorithm a checkpoint was trained with (its embedded job metadata), or None (also for the offline
+    baselines' models, which no PPO config describes)."""
+    from codesign.offline.policy import is_offline
     from parkour import jobs
 
+    if is_offline(path):
+        return None
     return (jobs.read_checkpoint(path).get("infos") or {}).get("algo")
 
 

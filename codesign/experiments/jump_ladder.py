@@ -46,7 +46,7 @@ def episode_ladder(env, kind: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def evaluate_task(checkpoint: str, xis: np.ndarray, task: str, kind: str, overrides: list[str], attempts: int,
                   settings: dict, log=print) -> list[dict]:
     from envs.morphology import validate_xi_batch
-    from parkour import api
+    from codesign.offline import policy as policies
 
     job = settings.get("job", "evaluate")
     ov = list(settings.get("overrides") or []) + list(overrides) + [f"task={task}", f"env.num_envs={attempts}"]
@@ -57,7 +57,7 @@ def evaluate_task(checkpoint: str, xis: np.ndarray, task: str, kind: str, overri
     out = []
     for xi in xis:
         snap.restore(env)
-        ev = api.evaluate(cfg, xi, checkpoint, env=env)
+        ev = policies.evaluate(cfg, xi, checkpoint, env=env)
         vals, cleared, fell = episode_ladder(env, kind)
         rungs = S.ladder_rates(vals, cleared, fell, bool(settings["timeout_is_failure"]),
                                int(settings["value_decimals"]))

@@ -1,0 +1,4 @@
+from codesign.offline.run import main
+import sys
+
+sys.exit(main())

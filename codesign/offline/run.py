@@ -1,0 +1,186 @@
+"""``python -m codesign.offline offline.method=offline_pcodp|eat``: the offline co-design baselines' policy.
+
+Stages, each resumable (rerun the command; a killed run loses at most the stage in flight, the learner at most
+``offline.save_every`` steps):
+
+1. ``experts/mK``: the generalist fine-tuned on typical morphology K with PPO (the online-RL policy whose
+   interactions the baselines learn from; the paper's 16 morphologies on the heatmap's two diagonals);
+2. ``shards/mK.pt``: that expert's stochastic rollouts on robots of morphology K;
+3. ``learner.pt`` → ``model.pt``: one ξ-conditioned policy learned from all shards with TD3-BC (Offline-PCODP) or
+   a Decision Transformer (EAT); ``progress.jsonl`` and tensorboard hold its losses.
+
+``model.pt`` is an offline checkpoint (codesign.offline.policy): pass it as ``checkpoint=`` to codesign.run with
+codesign.method=offline_pcodp|eat, to codesign.heatmap or to the jump ladder.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf, open_dict
+
+from codesign.offline.policy import KINDS
+from parkour.cli import _raise_interrupt
+from codesign.space import CodesignError
+
+IDENTITY = ("method", "task", "morphologies", "generalist", "expert_iterations", "collect_steps", "num_envs",
+            "stochastic")
+
+
+def typical_morphologies(grid) -> np.ndarray:
+    """The cells on both diagonals of the heatmap's grid, centre excluded (16 of the paper's 9 × 9), as ξ rows."""
+    from codesign.heatmap import cell_xi, grid_values
+
+    v = grid_values(grid)
+    n = len(v)
+    cells = sorted({(i, i) for i in range(n)} | {(i, n - 1 - i) for i in range(n)})
+    if n % 2:
+        cells.remove((n // 2, n // 2))
+    return np.array([cell_xi(v[f], v[h]) for h, f in cells])
+
+
+def _morphologies(oc) -> np.ndarray:
+    from envs.morphology import validate_xi_batch
+
+    xis = np.asarray(oc.morphologies, dtype=float) if oc.get("morphologies") else typical_morphologies(oc.grid)
+    try:
+        return validate_xi_batch(np.atleast_2d(xis), (0.6, 1.4))
+    except ValueError as e:
+        raise CodesignError(f"offline.morphologies: {e}") from None
+
+
+def _meta(cfg: DictConfig, generalist: str, xis: np.ndarray) -> dict:
+    oc = cfg.offline
+    return {"method": str(oc.method), "task": str(cfg.task.name), "morphologies": np.round(xis, 6).tolist(),
+            "generalist": generalist, "expert_iterations": int(oc.expert_iterations),
+            "collect_steps": int(oc.collect_steps), "num_envs": int(cfg.env.num_envs),
+            "stochastic": bool(oc.stochastic)}
+
+
+def claim(out_dir: Path, meta: dict, resume: bool) -> None:
+    """out_dir/meta.json names what the directory holds; another method or config there is refused, untouched."""
+    path = out_dir / "meta.json"
+    if path.exists():
+        old = json.loads(path.read_text())
+        if not resume:
+            raise CodesignError(f"{out_dir} already holds an offline run (resume=false); pick another out_dir")
+        diff = [k for k in IDENTITY if old.get(k) != meta.get(k)]
+        if diff:
+            raise CodesignError(f"{out_dir} holds an offline run with other {', '.join(diff)}; pick another out_dir")
+        return
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(meta, indent=1))
+
+
+def _expert(cfg: DictConfig, xi, generalist: str, run_dir: Path, env, log) -> str:
+    """The PPO expert of one morphology (the generalist itself when offline.expert_iterations = 0)."""
+    from parkour import api, jobs
+
+    its = int(cfg.offline.expert_iterations)
+    if its <= 0:
+        return generalist
+    resume = bool(jobs.list_checkpoints(run_dir))
+    if run_dir.exists() and not resume:  # killed before its first checkpoint: nothing to keep in our own dir
+        shutil.rmtree(run_dir)
+    ft = OmegaConf.merge(cfg, {"runner": {"max_iterations": its}, "resume": resume})
+    out = api.finetune(ft, xi, generalist, run_dir, env=env)
+    if out.get("interrupted"):
+        raise KeyboardInterrupt
+    log(f"[offline] expert {run_dir.name}: {out['iterations']} iterations, {out['wall_s']:.0f} s")
+    return str(out["checkpoint"])
+
+
+def _collect(cfg: DictConfig, xi, expert: str, env) -> dict:
+    from codesign.offline.collect import collect_shard
+    from parkour import jobs
+
+    env.set_morphology(np.asarray(xi, dtype=float))
+    runner = jobs.build_runner(env, cfg, None)
+    ckpt = jobs.read_checkpoint(expert)
+    jobs.check_compatible(ckpt, expert, runner, need_critic=False)
+    runner.alg.load(ckpt, {"actor": True, "critic": False, "optimizer": False, "iteration": False}, strict=True)
+    policy = runner.get_inference_policy(device=str(env.device))
+    return collect_shard(env, policy, int(cfg.offline.collect_steps), bool(cfg.offline.stochastic))
+
+
+def gather(cfg: DictConfig, out_dir: Path, generalist: str, xis: np.ndarray, log=print) -> list[Path]:
+    """Stages 1 and 2 for every morphology not yet recorded; one simulator for all of them."""
+    from codesign.offline.dataset import save_shard
+    from parkour import jobs
+
+    shards = [out_dir / "shards" / f"m{k:02d}.pt" for k in range(len(xis))]
+    todo = [k for k, p in enumerate(shards) if not p.exists()]
+    if not todo:
+        return shards
+    jobs.configure_torch(cfg)
+    jobs.seed_everything(int(cfg.seed))
+    env = jobs.build_env(jobs.with_xi(cfg, xis[todo[0]]))
+    for k in todo:
+        t0 = time.perf_counter()
+        xi = [float(v) for v in xis[k]]
+        expert = _expert(jobs.with_xi(cfg, xi), xi, generalist, out_dir / "experts" / f"m{k:02d}", env, log)
+        shard = _collect(cfg, xi, expert, env)
+        shards[k].parent.mkdir(parents=True, exist_ok=True)
+        save_shard(shard, shards[k])
+        n_ep = int(shard["dones"].sum())
+        log(f"[offline] morphology {k + 1}/{len(xis)} ξ={np.round(xi, 3).tolist()}: {shard['rewards'].numel():,} "
+            f"transitions, {n_ep} episodes, mean step reward {float(shard['rewards'].mean()):.4f} "
+            f"({time.perf_counter() - t0:.0f} s)")
+    return shards
+
+
+def main_job(cfg: DictConfig, log=print) -> Path:
+    from codesign.offline.learn import learn, learner_config
+    from codesign.run import resolve_checkpoint
+
+    oc = cfg.offline
+    if str(oc.method) not in KINDS:
+        raise CodesignError(f"offline.method must be one of {list(KINDS)}, got {oc.method!r}")
+    learner_config(cfg)
+    generalist = resolve_checkpoint(cfg, "online_pcodp")
+    xis = _morphologies(oc)
+    out_dir = Path(str(cfg.get("out_dir") or f"runs/offline/{cfg.task.name}-{oc.method}")).expanduser().resolve()
+    claim(out_dir, _meta(cfg, generalist, xis), bool(cfg.get("resume", True)))
+    OmegaConf.save(cfg, out_dir / "config.yaml")
+    log(f"[offline] {oc.method}: {len(xis)} morphologies, task={cfg.task.name} -> {out_dir}")
+    shards = gather(cfg, out_dir, generalist, xis, log)
+    model = learn(cfg, out_dir, shards, log)
+    log(f"[offline] policy: {model}\n[offline] next: python -m codesign.heatmap checkpoint={model} "
+        f"task={cfg.task.name}  |  python -m codesign.run codesign.method={oc.method} checkpoint={model}")
+    return model
+
+
+def main(argv: list[str] | None = None) -> int:
+    from envs.morphology import MorphologyError
+    from parkour import jobs
+
+    argv = sys.argv[1:] if argv is None else list(argv)
+    previous = None
+    if threading.current_thread() is threading.main_thread():  # SIGTERM stops like Ctrl-C: the learner saves
+        previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        cfg, _ = jobs.compose_job("offline", argv)
+        with open_dict(cfg):
+            cfg.job = "offline"
+        main_job(cfg)
+        return 0
+    except (CodesignError, jobs.JobError, MorphologyError) as e:
+        print(f"codesign.offline: error: {jobs.one_line(e)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("codesign.offline: interrupted; rerun the same command to resume", file=sys.stderr)
+        return 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
