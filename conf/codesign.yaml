@@ -17,6 +17,7 @@ defaults:
 job: codesign
 device: cpu
 seed: 1
+torch_threads: null          # CPU threads for torch; null = torch default (experiment=smoke: 1)
 checkpoint: checkpoints/generalist/model.pt  # the pretrained generalist (shipped: see its MODEL_CARD.md); any model_<it>.pt
 resume: true                  # a run_dir that already holds a record is continued (false: refuse it)
 run_dir: runs/codesign/${task.name}-${codesign.method}

@@ -84,8 +84,19 @@ def test_eat_policy_feeds_rewards_back_and_methods_check_the_checkpoint_kind(gen
     from codesign.run import resolve_checkpoint
     from parkour import api
 
-    model = offline_run.main_job(_cfg(generalist, tmp_path / "eat", "offline.method=eat",
-                                      "offline.expert_iterations=0", "offline.train_steps=5"), log=lambda m: None)
+    cfg_eat = _cfg(generalist, tmp_path / "eat", "offline.method=eat", "offline.expert_iterations=0",
+                   "offline.train_steps=10")
+
+    def killed_at_step_5(msg):  # Ctrl-C / SIGTERM while the learner runs
+        if "step 5 " in msg:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        offline_run.main_job(cfg_eat, log=killed_at_step_5)
+    assert not (tmp_path / "eat" / "model.pt").exists()
+    lines = []
+    model = offline_run.main_job(cfg_eat, log=lines.append)
+    assert any("resuming the dt learner at step 5" in m for m in lines)
     seen = []
     observe = DTPolicy.observe
 
