@@ -292,3 +292,16 @@ def test_dt_policy_resets_only_done_envs():
     assert torch.equal(pol.states[:, -1], state) and pol.timesteps[1].tolist() == [0, 0, 0, 1]
     pol.reset()
     assert not pol.mask.any() and (pol.cur_rtg == 10.0).all() and (pol.cur_t == 0).all()
+
+
+def test_merged_shards_sample_the_same_transitions_as_the_shards_apart():
+    from codesign.offline.dataset import OfflineDataset, merge_shards
+
+    shards = [make_shard(T=12, N=3, seed=s) for s in (0, 1)]
+    merged = merge_shards(shards)
+    assert len(merged) == 1 and merged[0]["obs"].shape[1] == 6
+    a, b = OfflineDataset(shards), OfflineDataset(merged)
+    assert a.num_transitions == b.num_transitions
+    assert torch.allclose(a.episode_returns().sort().values, b.episode_returns().sort().values)
+    assert torch.allclose(a.state_stats()[0], b.state_stats()[0], atol=1e-5)
+    assert len(merge_shards([make_shard(T=12, N=3, seed=0), make_shard(T=9, N=3, seed=1)])) == 2  # other lengths stay apart

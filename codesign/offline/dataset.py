@@ -49,8 +49,21 @@ def validate_shard(shard, where: str = "shard") -> None:
 
 
 def save_shard(shard: dict, path) -> None:
+    """Atomic (a temporary file, then a rename): a run killed mid-write leaves no half shard that resume would skip."""
+    from pathlib import Path
+
     validate_shard(shard, str(path))
-    torch.save({k: v.detach().cpu() for k, v in shard.items()}, path)
+    tmp = Path(path).with_suffix(".tmp")
+    torch.save({k: v.detach().cpu() for k, v in shard.items()}, tmp)
+    tmp.replace(path)
+
+
+def merge_shards(shards: list[dict]) -> list[dict]:
+    """Shards of equal length T side by side as one (robot columns concatenated): sampling then gathers from one
+    tensor per key instead of one per morphology (a host sync each on the GPU). Shards of other lengths stay apart."""
+    if len(shards) < 2 or len({sh["obs"].shape[0] for sh in shards}) != 1:
+        return list(shards)
+    return [{k: torch.cat([sh[k] for sh in shards], dim=0 if k == "xi" else 1) for k in SHARD_SPEC}]
 
 
 def load_shard(path) -> dict:

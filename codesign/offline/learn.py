@@ -61,7 +61,7 @@ def _policy_state(kind: str, holder) -> dict:
 
 
 def learn(cfg: DictConfig, out_dir: Path, shard_paths: list[Path], log=print) -> Path:
-    from codesign.offline.dataset import OfflineDataset, load_shard
+    from codesign.offline.dataset import OfflineDataset, load_shard, merge_shards
 
     oc = cfg.offline
     kind = KINDS[str(oc.method)]
@@ -71,7 +71,7 @@ def learn(cfg: DictConfig, out_dir: Path, shard_paths: list[Path], log=print) ->
         log(f"[offline] {model_path} already has {total} steps")
         return model_path
     device = torch.device(str(cfg.device))
-    ds = OfflineDataset([load_shard(p) for p in shard_paths], device=device)
+    ds = OfflineDataset(merge_shards([load_shard(p) for p in shard_paths]), device=device)
     holder, update, sample, lc = _learner(kind, ds, cfg, device)
     gen = torch.Generator(device=device)
     gen.manual_seed(int(cfg.seed))
