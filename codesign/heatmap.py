@@ -69,6 +69,39 @@ def heatmap_matrix(meta: dict, events: list[dict]) -> tuple[np.ndarray, np.ndarr
     return values, values, m
 
 
+def draw(ax, front, hind, m, title: str, vmin=None, vmax=None, marks=None):
+    """One heatmap panel: cell values written in, failed / missing cells grey with ×; ``marks``: ξ cells to outline
+    (an offline baseline's training morphologies). Returns the image for a colorbar."""
+    import matplotlib
+    from matplotlib.patches import Rectangle
+
+    n = len(front)
+    step = front[1] - front[0]
+    ext = (front[0] - step / 2, front[-1] + step / 2, hind[0] - step / 2, hind[-1] + step / 2)
+    cmap = matplotlib.colormaps["viridis"].with_extremes(bad="lightgrey")  # failed / missing cells
+    im = ax.imshow(np.ma.masked_invalid(m), origin="lower", extent=ext, cmap=cmap, aspect="equal", vmin=vmin,
+                   vmax=vmax)
+    finite = m[np.isfinite(m)]
+    lo = finite.min() if vmin is None and finite.size else (vmin or 0.0)
+    hi = finite.max() if vmax is None and finite.size else (vmax or 0.0)
+    mid = float(np.mean([lo, hi]))
+    for i in range(n):
+        for j in range(n):
+            v = m[i, j]
+            ax.text(front[j], hind[i], "×" if not np.isfinite(v) else f"{v:.3g}", ha="center", va="center",
+                    fontsize=7, color="black" if (not np.isfinite(v) or v > mid) else "white")
+    for f, h in marks or ():
+        ax.add_patch(Rectangle((f - step / 2, h - step / 2), step, step, fill=False, edgecolor="red", lw=1.5))
+    ax.set_xticks(front)
+    ax.set_yticks(hind)
+    ax.set_xticklabels([f"{v:.1f}" for v in front])
+    ax.set_yticklabels([f"{v:.1f}" for v in hind])
+    ax.set_xlabel("front legs  ξ_FT = ξ_FS")
+    ax.set_ylabel("hind legs  ξ_HT = ξ_HS")
+    ax.set_title(title, fontsize=10)
+    return im
+
+
 def write_outputs(out_dir: Path, title: str | None = None) -> tuple[Path, Path]:
     import matplotlib
 
@@ -98,24 +131,7 @@ def write_outputs(out_dir: Path, title: str | None = None) -> tuple[Path, Path]:
     csv_path.with_suffix(".csv.tmp").replace(csv_path)
 
     fig, ax = plt.subplots(figsize=(7.5, 6.2), layout="constrained")
-    step = front[1] - front[0]
-    ext = (front[0] - step / 2, front[-1] + step / 2, hind[0] - step / 2, hind[-1] + step / 2)
-    cmap = matplotlib.colormaps["viridis"].with_extremes(bad="lightgrey")  # failed / missing cells
-    im = ax.imshow(np.ma.masked_invalid(m), origin="lower", extent=ext, cmap=cmap, aspect="equal")
-    finite = m[np.isfinite(m)]
-    mid = float(np.mean([finite.min(), finite.max()])) if finite.size else 0.0
-    for i in range(n):
-        for j in range(n):
-            v = m[i, j]
-            ax.text(front[j], hind[i], "×" if not np.isfinite(v) else f"{v:.3g}", ha="center", va="center",
-                    fontsize=7, color="black" if (not np.isfinite(v) or v > mid) else "white")
-    ax.set_xticks(front)
-    ax.set_yticks(hind)
-    ax.set_xticklabels([f"{v:.1f}" for v in front])
-    ax.set_yticklabels([f"{v:.1f}" for v in hind])
-    ax.set_xlabel("front legs  ξ_FT = ξ_FS")
-    ax.set_ylabel("hind legs  ξ_HT = ξ_HS")
-    ax.set_title(title or f"{meta['task']}: {meta['method']}  ({Path(str(meta['checkpoint'])).name})", fontsize=10)
+    im = draw(ax, front, hind, m, title or f"{meta['task']}: {meta['method']}  ({Path(str(meta['checkpoint'])).name})")
     fig.colorbar(im, ax=ax, label="fitness (mean undiscounted return)")
     png = Path(out_dir) / "heatmap.png"
     fig.savefig(png, dpi=120)

@@ -71,6 +71,20 @@ def test_td3bc_pipeline_resumes_and_gives_an_evaluable_policy(generalist, tmp_pa
                            [1.0, 1.0, 1.0, 1.0], str(model))
     assert ev["episodes"] == 4 and np.isfinite(ev["mean_return"])
 
+    # the heatmap takes the offline model as it takes a generalist; Fig. 6 outlines the cells it was trained on
+    from codesign.experiments import fig6
+    from codesign.heatmap import run_heatmap
+
+    hm = tmp_path / "hm"
+    run_heatmap(api.load_config("heatmap", ["experiment=smoke", f"checkpoint={model}", f"out_dir={hm}",
+                                            "heatmap.grid=[0.8,1.2,2]"]), log=lambda m: None)
+    assert json.loads((hm / "trials.jsonl").read_text().splitlines()[0])["method"] == "offline_pcodp"
+    assert fig6.main([str(hm), "--labels", "Offline-PCODP", "--out", str(tmp_path / "fig6.png")]) == 0
+    header, row = (tmp_path / "fig6.csv").read_text().splitlines()
+    cells = np.array([float(r.split(",")[6]) for r in (hm / "heatmap.csv").read_text().splitlines()[1:]])
+    assert row.split(",")[-1] == "2"  # (0.8 front, 1.2 hind) and (1.2, 0.8) were trained on
+    assert float(row.split(",")[-2]) == pytest.approx(cells[[0, 3]].mean(), abs=1e-3)  # cells (0.8,0.8), (1.2,1.2)
+
     # another config in the same out_dir is refused and leaves it as it was
     with pytest.raises(CodesignError, match="morphologies"):
         offline_run.main_job(_cfg(generalist, out, "offline.expert_iterations=1",
