@@ -162,6 +162,10 @@ def main(argv: list[str] | None = None) -> int:
     from parkour import jobs
 
     argv = sys.argv[1:] if argv is None else list(argv)
+    if any(a in ("-h", "--help") for a in argv):
+        print(__doc__.strip() + "\n\nHydra overrides of conf/offline.yaml, e.g. offline.method=eat device=cuda:0 "
+              "env.num_envs=256 offline.train_steps=100000 out_dir=runs/offline/x")
+        return 0
     previous = None
     if threading.current_thread() is threading.main_thread():  # SIGTERM stops like Ctrl-C: the learner saves
         previous = signal.signal(signal.SIGTERM, _raise_interrupt)
