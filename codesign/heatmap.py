@@ -90,8 +90,11 @@ def draw(ax, front, hind, m, title: str, vmin=None, vmax=None, marks=None):
             v = m[i, j]
             ax.text(front[j], hind[i], "×" if not np.isfinite(v) else f"{v:.3g}", ha="center", va="center",
                     fontsize=7, color="black" if (not np.isfinite(v) or v > mid) else "white")
-    for f, h in marks or ():
-        ax.add_patch(Rectangle((f - step / 2, h - step / 2), step, step, fill=False, edgecolor="red", lw=1.5))
+    for f, h in marks or ():  # a cell of this grid is outlined; a ξ between cells (a finer grid's) is a dot
+        if np.isclose(front, f).any() and np.isclose(hind, h).any():
+            ax.add_patch(Rectangle((f - step / 2, h - step / 2), step, step, fill=False, edgecolor="red", lw=1.5))
+        else:
+            ax.plot([f], [h], "o", color="red", ms=4)
     ax.set_xticks(front)
     ax.set_yticks(hind)
     ax.set_xticklabels([f"{v:.1f}" for v in front])
