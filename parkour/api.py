@@ -118,13 +118,7 @@ def evaluate(cfg: DictConfig, xi, checkpoint: str, out_json: Path | None = None,
     jobs.configure_torch(cfg)
     jobs.seed_everything(int(cfg.seed))
     env = jobs.build_env(cfg) if env is None else _reuse(env, xi_arr)
-    if make_policy is None:
-        runner = jobs.build_runner(env, cfg, None)
-        jobs.check_compatible(ckpt, checkpoint, runner, need_critic=False)
-        runner.alg.load(ckpt, {"actor": True, "critic": False, "optimizer": False, "iteration": False}, strict=True)
-        policy = runner.get_inference_policy(device=str(env.device))
-    else:
-        policy = make_policy(env)
+    policy = jobs.inference_policy(env, cfg, ckpt, checkpoint) if make_policy is None else make_policy(env)
     observe = getattr(policy, "observe", None)
 
     n = env.num_envs

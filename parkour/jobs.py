@@ -271,6 +271,15 @@ def build_runner(env, cfg: DictConfig, log_dir: Path | None) -> ParkourRunner:
         raise JobError(f"cannot build the {cfg.algo.name} learner: {one_line(e)}") from None
 
 
+def inference_policy(env, cfg: DictConfig, ckpt: dict, path):
+    """The deterministic actor of a read checkpoint (``path`` for error messages) on env's device; the critic and
+    optimizer are not loaded. ``policy(obs, stochastic_output=True)`` samples from its Gaussian instead."""
+    runner = build_runner(env, cfg, None)
+    check_compatible(ckpt, path, runner, need_critic=False)
+    runner.alg.load(ckpt, {"actor": True, "critic": False, "optimizer": False, "iteration": False}, strict=True)
+    return runner.get_inference_policy(device=str(env.device))
+
+
 def env_xi(env) -> np.ndarray | None:
     xi = getattr(env, "xi", None)
     return None if xi is None else torch.as_tensor(xi).detach().cpu().numpy()

@@ -102,11 +102,7 @@ def _collect(cfg: DictConfig, xi, expert: str, env) -> dict:
     from parkour import jobs
 
     env.set_morphology(np.asarray(xi, dtype=float))
-    runner = jobs.build_runner(env, cfg, None)
-    ckpt = jobs.read_checkpoint(expert)
-    jobs.check_compatible(ckpt, expert, runner, need_critic=False)
-    runner.alg.load(ckpt, {"actor": True, "critic": False, "optimizer": False, "iteration": False}, strict=True)
-    policy = runner.get_inference_policy(device=str(env.device))
+    policy = jobs.inference_policy(env, cfg, jobs.read_checkpoint(expert), expert)
     return collect_shard(env, policy, int(cfg.offline.collect_steps), bool(cfg.offline.stochastic))
 
 
