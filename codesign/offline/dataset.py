@@ -1,14 +1,14 @@
 """Recorded rollouts as an offline-RL dataset: uniform transitions (TD3-BC) and episode segments (Decision Transformer).
 
 A shard is what one rollout of N robots for T policy steps leaves behind (see ``SHARD_SPEC``). The learner's state is
-``cat(obs, ξ)`` so that the policy is conditioned on the design. Shards stay as recorded (obs in float16, no copy,
-no flattening): every sample is gathered by index, because datasets may be several GB on the GPU.
+``cat(obs, ξ)`` so that the policy is conditioned on the design. Shards stay as recorded (obs in float16, no
+flattening; ``merge_shards`` puts shards of one length side by side once): every sample is gathered by index,
+because datasets may be several GB on the GPU.
 """
 
 from __future__ import annotations
 
 import torch
-from torch import nn
 
 XI_DIM = 4
 # key -> (dtype, ndim); all [T, N, ...] except xi [N, XI_DIM].
@@ -80,18 +80,6 @@ def returns_to_go(rewards: torch.Tensor, dones: torch.Tensor) -> torch.Tensor:
         acc = rewards[t] + acc.masked_fill(dones[t], 0.0)
         rtg[t] = acc
     return rtg
-
-
-class StateNormalizer(nn.Module):
-    """(s - mean) / std with the statistics as buffers, so a saved policy module needs nothing else."""
-
-    def __init__(self, mean: torch.Tensor, std: torch.Tensor):
-        super().__init__()
-        self.register_buffer("mean", torch.as_tensor(mean, dtype=torch.float32).clone())
-        self.register_buffer("std", torch.as_tensor(std, dtype=torch.float32).clone())
-
-    def forward(self, s: torch.Tensor) -> torch.Tensor:
-        return (s - self.mean) / self.std
 
 
 class OfflineDataset:

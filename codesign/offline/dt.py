@@ -9,16 +9,16 @@ row is fully masked and the encoder never produces NaN).
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import torch
 from torch import nn
 
-from codesign.offline.dataset import StateNormalizer
+from codesign.offline.common import StateNormalizer, StrictConfig
 
 
 @dataclass
-class DTConfig:
+class DTConfig(StrictConfig):
     context: int = 20
     embed_dim: int = 128
     layers: int = 3
@@ -31,15 +31,6 @@ class DTConfig:
     max_timestep: int = 1024
     rtg_scale: float = 1.0
     max_action: float = 1.0
-
-    @classmethod
-    def from_dict(cls, d) -> "DTConfig":
-        """Build from a (Hydra) mapping; an unknown key is a typo that would otherwise be silently ignored."""
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise ValueError(f"unknown DTConfig keys {unknown}; valid keys are {sorted(names)}")
-        return cls(**dict(d))
 
 
 class DecisionTransformer(nn.Module):

@@ -9,17 +9,17 @@ cat(obs, ξ) to an action on its own.
 from __future__ import annotations
 
 import copy
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from codesign.offline.dataset import StateNormalizer
+from codesign.offline.common import StateNormalizer, StrictConfig
 
 
 @dataclass
-class TD3BCConfig:
+class TD3BCConfig(StrictConfig):
     hidden: tuple = (512, 256, 128)
     actor_lr: float = 3e-4
     critic_lr: float = 3e-4
@@ -31,18 +31,6 @@ class TD3BCConfig:
     policy_freq: int = 2
     alpha: float = 2.5
     max_action: float = 1.0
-
-    @classmethod
-    def from_dict(cls, d) -> "TD3BCConfig":
-        """Build from a (Hydra) mapping; an unknown key is a typo that would otherwise be silently ignored."""
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise ValueError(f"unknown TD3BCConfig keys {unknown}; valid keys are {sorted(names)}")
-        d = dict(d)
-        if "hidden" in d:
-            d["hidden"] = tuple(int(h) for h in d["hidden"])
-        return cls(**d)
 
 
 def mlp(inp: int, hidden, out: int) -> nn.Sequential:
