@@ -22,7 +22,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from codesign.fitness import ParkourFitness
 from codesign.loop import CodesignLoop, LoopSettings
 from codesign.record import TrialRecord, finished_trials, load_run
-from codesign.run import resolve_checkpoint, task_name
+from codesign.run import checkpoint_path, resolve_checkpoint, task_name
 from codesign.space import CodesignError, SearchSpace
 
 IDENTITY = ("task", "bounds", "method", "xi_names", "grid", "checkpoint")
@@ -144,19 +144,14 @@ def write_outputs(out_dir: Path, title: str | None = None) -> tuple[Path, Path]:
 
 def _evaluate_method(checkpoint) -> str:
     """online_pcodp for a PPO generalist; offline_pcodp / eat for a model of python -m codesign.offline (Fig. 6(b, c))."""
-    from codesign.fitness import REPO_ROOT
-    from codesign.offline.policy import KINDS, OfflineCheckpointError, read_offline
+    from codesign.offline.policy import METHOD_OF, OfflineCheckpointError, read_offline
 
-    if checkpoint:
-        path = Path(str(checkpoint)).expanduser()
-        path = path if path.is_file() or path.is_absolute() else REPO_ROOT / path
-        try:
-            ck = read_offline(path) if path.is_file() else None
-        except OfflineCheckpointError:
-            ck = None  # resolve_checkpoint says what is wrong with it
-        if ck is not None:
-            return next(m for m, k in KINDS.items() if k == ck["offline_kind"])
-    return "online_pcodp"
+    path = checkpoint_path(checkpoint) if checkpoint else None
+    try:
+        ck = read_offline(path) if path is not None and path.is_file() else None
+    except OfflineCheckpointError:
+        ck = None  # resolve_checkpoint says what is wrong with it
+    return "online_pcodp" if ck is None else METHOD_OF[ck["offline_kind"]]
 
 
 def run_heatmap(cfg: DictConfig, fitness: Callable | None = None, log: Callable[[str], None] = print) -> Path:

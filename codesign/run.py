@@ -39,6 +39,15 @@ def task_name(cfg: DictConfig) -> str:
     return str(name)
 
 
+def checkpoint_path(ckpt) -> Path:
+    """A checkpoint= value as a path; a relative one that is not there but is in the repo (the shipped default,
+    checkpoints/...) is taken from the repo, so it works from any working directory."""
+    path = Path(str(ckpt)).expanduser()
+    if not path.is_absolute() and not path.is_file() and (REPO_ROOT / path).is_file():
+        path = REPO_ROOT / path
+    return path
+
+
 def resolve_checkpoint(cfg: DictConfig, method: str) -> str | None:
     """The checkpoint ``method`` needs, as an absolute path, checked up front (an unreadable or wrong kind of
     checkpoint would fail every trial): an rsl-rl generalist for ours / online_pcodp, an offline model of the
@@ -48,13 +57,11 @@ def resolve_checkpoint(cfg: DictConfig, method: str) -> str | None:
         return None
     if not ckpt:
         raise CodesignError(f"codesign.method={method} needs checkpoint=PATH to the pretrained generalist")
-    path = Path(str(ckpt)).expanduser()
-    if not path.is_absolute() and not path.is_file() and (REPO_ROOT / path).is_file():
-        path = REPO_ROOT / path  # the shipped default (checkpoints/...) from any working directory
+    path = checkpoint_path(ckpt)
     if not path.is_file():
         raise CodesignError(f"checkpoint {path} does not exist")
     try:
-        from codesign.offline.policy import KINDS, OfflineCheckpointError, read_offline
+        from codesign.offline.policy import KINDS, METHOD_OF, OfflineCheckpointError, read_offline
         from parkour.jobs import JobError, read_checkpoint
     except ImportError:  # the loop's tests run without the simulator
         return str(path.resolve())
@@ -67,7 +74,7 @@ def resolve_checkpoint(cfg: DictConfig, method: str) -> str | None:
         elif offline is not None:
             raise CodesignError(f"{path} is an offline {offline['offline_kind']} model; codesign.method={method} "
                                 f"needs an rsl-rl generalist (for this model use codesign.method="
-                                f"{next(m for m, k in KINDS.items() if k == offline['offline_kind'])})")
+                                f"{METHOD_OF[offline['offline_kind']]})")
         else:
             read_checkpoint(path)
     except (JobError, OfflineCheckpointError) as e:

@@ -9,11 +9,13 @@ so the co-design fitness, the heatmap and the jump ladder take an offline model 
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import torch
 
 KINDS = {"offline_pcodp": "td3bc", "eat": "dt"}  # codesign.method -> offline_kind
+METHOD_OF = {kind: method for method, kind in KINDS.items()}
 
 
 class OfflineCheckpointError(ValueError):
@@ -21,18 +23,26 @@ class OfflineCheckpointError(ValueError):
 
 
 def read_offline(path) -> dict | None:
-    """The offline checkpoint at ``path``, or None if it is another kind of file (an rsl-rl checkpoint)."""
+    """The offline checkpoint at ``path``, or None if it is another kind of file (an rsl-rl checkpoint). Read once
+    per file version: the co-design loop, the heatmap and the ladder ask before every evaluation. The dict is shared,
+    do not modify it."""
     p = Path(str(path))
     if not p.is_file():
         raise OfflineCheckpointError(f"checkpoint not found: {p}")
+    st = p.stat()
+    return _read(str(p.resolve()), st.st_mtime_ns, st.st_size)
+
+
+@functools.lru_cache(maxsize=8)
+def _read(path: str, mtime_ns: int, size: int) -> dict | None:
     try:
-        ckpt = torch.load(p, map_location="cpu", weights_only=False)
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as e:
-        raise OfflineCheckpointError(f"checkpoint {p} is not readable ({type(e).__name__})") from None
+        raise OfflineCheckpointError(f"checkpoint {path} is not readable ({type(e).__name__})") from None
     if not isinstance(ckpt, dict) or "offline_kind" not in ckpt:
-        return None
-    if ckpt["offline_kind"] not in KINDS.values():
-        raise OfflineCheckpointError(f"checkpoint {p}: unknown offline_kind {ckpt['offline_kind']!r}")
+        return None  # an rsl-rl checkpoint: only the answer is kept, not its (larger) contents
+    if ckpt["offline_kind"] not in METHOD_OF:
+        raise OfflineCheckpointError(f"checkpoint {path}: unknown offline_kind {ckpt['offline_kind']!r}")
     return ckpt
 
 
