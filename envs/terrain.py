@@ -7,13 +7,21 @@ interpolates its hfield.
 
 Each tile: a flat start platform, then `num_obstacles` obstacles, one per equal slot, then an end margin.
 Waypoints per tile: start, one per obstacle (gap centre / platform top centre / hurdle / stair tread), end.
-Metadata per obstacle: its value (gap width, platform height, hurdle height, step height) so evaluation can report
-the farthest gap / highest platform the robot got past.  An edge mask (noise-free field, cells within `edge_width` of
-a height jump) feeds the clearance reward.
+Metadata per obstacle: its value (gap width, platform height, hurdle height, step height) and x extent, so evaluation
+can report the farthest gap / highest platform the robot got past.  Both are the geometry as built on the grid, not the
+nominal draw: an obstacle's length (gap width, box length, hurdle thickness) is snapped to whole cells, and its edges
+are where the heightfield puts them (below).
+
+Edges (clearance reward, paper: "M returns 1 if p_i is within 5 cm of an edge"): the heightfield is linear between
+vertices, so a jump > `edge_threshold` between neighbouring vertices of the noise-free field is a ramp over that one
+cell, and the ideal edge is the ramp's midpoint (half a cell from either vertex).  `ramp_x` / `ramp_y` mark those
+cells; a point is on an edge iff it is within `edge_width` (along x / y) of the midpoint of a ramp on its own nearest
+vertex row (x-ramps) or column (y-ramps): a 2 * edge_width band centred on each edge.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,7 +34,11 @@ TYPE_ID = {name: i for i, name in enumerate(TILE_TYPES)}
 @dataclass
 class Terrain:
     heights: np.ndarray          # (ny, nx) float32 metres, [row=y, col=x]
-    edge_mask: np.ndarray        # (ny, nx) bool, within edge_width of an edge
+    # edges (module docstring): ramp_x[r, c] = an edge between vertices [r, c] and [r, c + 1], i.e. at world
+    # x = origin_x + (c + 0.5) * resolution on row r; ramp_y[r, c] likewise between [r, c] and [r + 1, c]
+    ramp_x: np.ndarray           # (ny, nx - 1) bool
+    ramp_y: np.ndarray           # (ny - 1, nx) bool
+    edge_width: float            # a point within this distance (m) of an edge is on it (HeightSampler.on_edge)
     origin_xy: tuple             # world xy of heights[0, 0]
     resolution: float
     num_rows: int                # difficulty levels
@@ -37,8 +49,9 @@ class Terrain:
     difficulty: np.ndarray       # (R, C, n_obs) float in [0, 1] used for each obstacle
     goals: np.ndarray            # (R, C, G, 2) world xy, G = n_obs + 2
     spawn_xy: np.ndarray         # (R, C, 2) world xy of the spawn point
-    obstacle_value: np.ndarray   # (R, C, n_obs) gap width / platform height / hurdle height / step height (m)
-    obstacle_x: np.ndarray       # (R, C, n_obs, 2) world x extent [x0, x1) of each obstacle
+    obstacle_value: np.ndarray   # (R, C, n_obs) gap width (as built) / platform / hurdle / step height (m)
+    obstacle_x: np.ndarray       # (R, C, n_obs, 2) world x [x0, x1): the built edges of a gap / platform / hurdle
+                                 # (ramp midpoints); a step's riser edge and its slot end; a flat slot's centre twice
     obstacle_depth: np.ndarray   # (R, C, n_obs) pit depth for gaps (0 otherwise)
 
     @property
@@ -92,9 +105,19 @@ def generate(env_terrain_cfg, task_cfg, seed: int | None = None) -> Terrain:
     def cells(m):
         return int(round(m / res))
 
+    def span(xa, length):
+        # vertex columns [ca, cb) of an obstacle drawn at world xa in the tile at (x0, c0): its length snapped to whole
+        # cells, so a width / length ladder stays monotone on the grid
+        ca = c0 + cells(xa - x0)
+        return ca, ca + cells(length)
+
+    def edge_x(c):
+        # world x of the edge that starts / ends at vertex c: the midpoint of the ramp between vertices c - 1 and c
+        return origin[0] + (c - 0.5) * res
+
     tl, tw, bc = cells(L), cells(W), cells(border)
     nx, ny = R * tl + 2 * bc + 1, C * tw + 2 * bc + 1
-    base = np.zeros((ny, nx), np.float64)          # noise-free field (edge mask is computed on it)
+    base = np.zeros((ny, nx), np.float64)          # noise-free field (the edges are found on it)
     noise = np.zeros((ny, nx), np.float64)
     origin = (-border, -border)
     types = column_types(task_cfg, C)
@@ -146,39 +169,40 @@ def generate(env_terrain_cfg, task_cfg, seed: int | None = None) -> Terrain:
                     w = _lerp(p["width"], d)
                     margin = float(p["landing"])
                     _fits(kind, w + 2 * margin, slot)
-                    xa = s0 + rng.uniform(margin, max(margin, slot - w - margin))
-                    xb = xa + w
+                    ca, cb = span(s0 + rng.uniform(margin, max(margin, slot - w - margin)), w)
                     dep = rng.uniform(*p["depth"])
-                    base[ys, cells(xa - x0) + c0: cells(xb - x0) + c0] = -dep
+                    base[ys, ca:cb] = -dep
                     depth_out[i, j, k] = dep
-                    gx, v = (xa + xb) / 2, w
+                    xa, xb = edge_x(ca), edge_x(cb)
+                    gx, v = (xa + xb) / 2, xb - xa
                 elif kind == "platform":
                     p = params["platform"]
                     h = _lerp(p["height"], d)
                     ln = rng.uniform(*p["length"])
                     _fits(kind, float(p["length"][0]) + 2 * float(p["approach"]), slot)
                     ln = min(ln, slot - 2 * float(p["approach"]))
-                    xa = s0 + rng.uniform(float(p["approach"]), slot - ln - float(p["approach"]) + 1e-9)
-                    xb = xa + ln
-                    base[ys, cells(xa - x0) + c0: cells(xb - x0) + c0] = h
+                    ca, cb = span(s0 + rng.uniform(float(p["approach"]), slot - ln - float(p["approach"]) + 1e-9), ln)
+                    base[ys, ca:cb] = h
+                    xa, xb = edge_x(ca), edge_x(cb)
                     gx, v = (xa + xb) / 2, h
                 elif kind == "hurdle":
                     p = params["hurdle"]
                     h = rng.uniform(_lerp(p["height_lo"], d), _lerp(p["height_hi"], d))
                     t = _lerp(p["thickness"], d)
                     _fits(kind, t + 2 * float(p["approach"]), slot)
-                    xa = s0 + rng.uniform(float(p["approach"]), slot - t - float(p["approach"]))
-                    xb = xa + t
-                    base[ys, cells(xa - x0) + c0: cells(xb - x0) + c0] = h
+                    ca, cb = span(s0 + rng.uniform(float(p["approach"]), slot - t - float(p["approach"])), t)
+                    base[ys, ca:cb] = h
+                    xa, xb = edge_x(ca), edge_x(cb)
                     gx, v = (xa + xb) / 2, h
                 elif kind == "step":
                     # up-then-down stair: the first half of the obstacles climb by h, the second half descend
                     p = params["step"]
                     h = _lerp(p["height"], d)
                     up = k < n_obs // 2
-                    xa, xb = s0 + slot / 2, s0 + slot               # riser at mid-slot, tread to the slot end
+                    ca = span(s0 + slot / 2, 0)[0]                 # riser at mid-slot, tread to the slot end
                     level = level + h if up else level - h
-                    base[ys, cells(xa - x0) + c0: c0 + tl] = level  # later risers overwrite the rest of the tile
+                    base[ys, ca: c0 + tl] = level                  # later risers overwrite the rest of the tile
+                    xa, xb = edge_x(ca), s0 + slot
                     gx, v = s0 + slot * 0.75, h
                 else:  # pragma: no cover
                     raise ValueError(kind)
@@ -189,28 +213,16 @@ def generate(env_terrain_cfg, task_cfg, seed: int | None = None) -> Terrain:
             sl = (slice(r0, r0 + tw + 1), slice(c0, c0 + tl + 1))
             noise[sl] = np.round(rng.uniform(-amp, amp, size=base[sl].shape) / vres) * vres
     heights = (base + noise).astype(np.float32)
-    edge = edge_mask(base, float(tc["edge_threshold"]), max(1, int(round(float(tc["edge_width"]) / res))))
-    return Terrain(heights=heights, edge_mask=edge, origin_xy=origin, resolution=res, num_rows=R, num_cols=C,
+    ramp_x, ramp_y = edge_ramps(base, float(tc["edge_threshold"]))     # noise-free: roughness makes no edges
+    return Terrain(heights=heights, ramp_x=ramp_x, ramp_y=ramp_y, edge_width=float(tc["edge_width"]),
+                   origin_xy=origin, resolution=res, num_rows=R, num_cols=C,
                    tile_length=L, tile_width=W, tile_type=tile_type, difficulty=difficulty, goals=goals,
                    spawn_xy=spawn, obstacle_value=value, obstacle_x=ox, obstacle_depth=depth_out)
 
 
-def edge_mask(h: np.ndarray, threshold: float, dilate: int) -> np.ndarray:
-    """Cells adjacent to a height jump > threshold along x or y, dilated by `dilate` cells (EP: 1 cell = 5 cm)."""
-    m = np.zeros(h.shape, bool)
-    dx = np.abs(np.diff(h, axis=1)) > threshold
-    dy = np.abs(np.diff(h, axis=0)) > threshold
-    m[:, :-1] |= dx
-    m[:, 1:] |= dx
-    m[:-1, :] |= dy
-    m[1:, :] |= dy
-    out = m.copy()
-    for s in range(1, dilate + 1):
-        out[:, s:] |= m[:, :-s]
-        out[:, :-s] |= m[:, s:]
-        out[s:, :] |= m[:-s, :]
-        out[:-s, :] |= m[s:, :]
-    return out
+def edge_ramps(h: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    """(ramp_x (ny, nx - 1), ramp_y (ny - 1, nx)): the cells across which h jumps by more than threshold along x / y."""
+    return np.abs(np.diff(h, axis=1)) > threshold, np.abs(np.diff(h, axis=0)) > threshold
 
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -230,10 +242,17 @@ class HeightSampler:
     def __init__(self, terrain: Terrain, device):
         self.device = torch.device(device)
         self.h = torch.as_tensor(terrain.heights, dtype=torch.float32, device=self.device)
-        self.edge = torch.as_tensor(terrain.edge_mask, dtype=torch.bool, device=self.device)
         self.x0, self.y0 = float(terrain.origin_xy[0]), float(terrain.origin_xy[1])
         self.res = float(terrain.resolution)
         self.ny, self.nx = self.h.shape
+        as_bool = dict(dtype=torch.bool, device=self.device)
+        self.ramp_x = torch.as_tensor(terrain.ramp_x, **as_bool)                    # (ny, nx - 1): [row, cell]
+        self.ramp_y_t = torch.as_tensor(terrain.ramp_y, **as_bool).T.contiguous()  # (nx, ny - 1): [col, cell]
+        # edge_width in cells; a point at u in [f, f + 1) can only be within it of the midpoints f + o + 0.5 with
+        # |o| <= k + 0.5, so on_edge checks those few cells around floor(u)
+        self.edge_k = float(terrain.edge_width) / self.res
+        n = int(math.ceil(self.edge_k + 0.5))
+        self._edge_offsets = torch.arange(-n, n + 1, device=self.device)
 
     def _frac_index(self, xy: torch.Tensor):
         # nan_to_num: a NaN position must not become an out-of-range index (NaN.long() is INT64_MIN)
@@ -254,9 +273,17 @@ class HeightSampler:
         return (h00 * (1 - fu) + h01 * fu) * (1 - fv) + (h10 * (1 - fu) + h11 * fu) * fv
 
     def on_edge(self, xy: torch.Tensor) -> torch.Tensor:
-        """xy (..., 2) -> bool (...) whether the nearest vertex is in the edge mask."""
+        """xy (..., 2) -> bool (...): within edge_width of an edge (module docstring), along x to the ramps of the
+        nearest vertex row, along y to those of the nearest vertex column."""
         u, v = self._frac_index(xy)
-        return self.edge[v.round().long(), u.round().long()]
+        return self._near_ramp(u, v.round().long(), self.ramp_x) | self._near_ramp(v, u.round().long(), self.ramp_y_t)
+
+    def _near_ramp(self, along: torch.Tensor, line: torch.Tensor, ramps: torch.Tensor) -> torch.Tensor:
+        """along: fractional vertex coordinate across the ramps, line: the vertex row / column they lie on (...);
+        ramps (lines, cells).  True where a ramp cell of that line has its midpoint within edge_width of `along`."""
+        cell = along.floor().long()[..., None] + self._edge_offsets            # (..., 2n + 1) candidate cells
+        near = ((along[..., None] - (cell + 0.5)).abs() <= self.edge_k) & (cell >= 0) & (cell < ramps.shape[1])
+        return (near & ramps[line[..., None], cell.clamp(0, ramps.shape[1] - 1)]).any(-1)
 
     def scan(self, base_pos: torch.Tensor, yaw: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
         """Heights at the yaw-rotated scan points around each base: (N, P) world heights."""

@@ -92,7 +92,7 @@ def test_ladder_rates_counts_attempts_per_rung():
     assert (rows[0.2]["reached"], rows[0.2]["cleared"]) == (3, 2)           # ep 1 fell at 0.2
     assert (rows[0.3]["reached"], rows[0.3]["cleared"]) == (1, 1)           # ep 2's time-out is no attempt
     assert rows[0.3]["rate"] == 1.0 and rows[0.3]["rate_tile"] == pytest.approx(1 / 3)
-    assert (rows[0.9]["tiles"], rows[0.9]["reached"], rows[0.9]["cleared"]) == (1, 1, 0)  # counted once
+    assert (rows[0.9]["tiles"], rows[0.9]["reached"], rows[0.9]["cleared"]) == (1, 1, 0)  # 2nd copy never reached
     strict = {r["value"]: r for r in S.ladder_rates(vals, cleared, fell, timeout_is_failure=True)}
     assert (strict[0.3]["reached"], strict[0.3]["rate"]) == (2, 0.5)
     ladder = S.ladder_rates(vals, cleared, fell)
@@ -103,6 +103,20 @@ def test_ladder_rates_counts_attempts_per_rung():
     assert S.best_cleared([], 0.8, 1) == 0.0
     with pytest.raises(ValueError):
         S.ladder_rates(vals, cleared[:3], fell)
+
+
+def test_ladder_rates_counts_every_copy_of_a_repeated_value():
+    # widths are whole grid cells, so a tile repeats them: a fall at the second 0.2 m gap is a failed attempt at 0.2
+    vals = np.array([[0.1, 0.2, 0.2, 0.3],
+                     [0.1, 0.2, 0.2, 0.3],
+                     [0.1, 0.2, 0.2, 0.3]])
+    cleared = np.array([2, 4, 3])
+    fell = np.array([True, False, True])
+    rows = {r["value"]: r for r in S.ladder_rates(vals, cleared, fell)}
+    assert (rows[0.2]["tiles"], rows[0.2]["reached"], rows[0.2]["cleared"]) == (3, 6, 5)
+    assert rows[0.2]["rate"] == pytest.approx(5 / 6)
+    assert rows[0.2]["rate_tile"] == pytest.approx(2 / 3)     # ep 0 fell at the second copy
+    assert (rows[0.3]["reached"], rows[0.3]["cleared"]) == (2, 1)
 
 
 def test_dr_summary_and_table_on_synthetic_fitness():

@@ -75,19 +75,78 @@ def test_platforms_where_metadata_says(high_jump):
         assert h == pytest.approx(0.7)
         assert ter.height_at((xa + xb) / 2, y) == pytest.approx(h, abs=0.03)
         assert abs(ter.height_at(xa - 0.15, y)) < 0.03
-        assert ter.edge_mask[round((y - ter.origin_xy[1]) / ter.resolution),
-                             round((xa - ter.origin_xy[0]) / ter.resolution)]
-    # the flat middle of the box top is not an edge
+    # edges along x at the box's front and back (the ramp midpoints obstacle_x names), none on the flat middle
+    s = T.HeightSampler(ter, "cpu")
     xa, xb = ter.obstacle_x[i, j, 0]
-    assert not ter.edge_mask[round((y - ter.origin_xy[1]) / ter.resolution),
-                             round(((xa + xb) / 2 - ter.origin_xy[0]) / ter.resolution)]
+    xy = torch.tensor([[xa - 0.04, y], [xa + 0.04, y], [xb - 0.04, y], [xb + 0.04, y], [(xa + xb) / 2, y]])
+    assert s.on_edge(xy).tolist() == [True, True, True, True, False]
+    # edges along y: the box's side on the tile boundary with the border (vertex rows r0 - 1 | r0, y = -res / 2)
+    i, j = 2, 0
+    ye = ter.origin_xy[1] + (round(-ter.origin_xy[1] / ter.resolution) - 0.5) * ter.resolution
+    xc = ter.obstacle_x[i, j, 0].mean()
+    xy = torch.tensor([[xc, ye - 0.04], [xc, ye + 0.04], [xc, ye - 0.06], [xc, ye + 0.06], [xc, ye + 0.15]])
+    assert s.on_edge(xy).tolist() == [True, True, False, False, False]
 
 
-def test_edge_mask_is_five_cm_wide():
+def test_edge_ramps_mark_the_jump_cell():
     h = np.zeros((5, 20))
     h[:, 10:] = 0.5                                                   # one step between columns 9 and 10
-    m = T.edge_mask(h, 0.1, 1)
-    assert m[2].nonzero()[0].tolist() == [8, 9, 10, 11]
+    h[3:, :3] = 0.05                                                  # below the threshold: no edge
+    rx, ry = T.edge_ramps(h, 0.1)
+    assert rx.shape == (5, 19) and ry.shape == (4, 20)
+    assert np.array_equal(np.nonzero(rx.any(0))[0], [9]) and rx[:, 9].all() and not ry.any()
+
+
+def _gap_edge_points(ter, offsets):
+    """(points (n, 2), expected on_edge) for every gap of a long_jump terrain: each realized edge +- each offset."""
+    pts = []
+    for i in range(ter.num_rows):
+        for j in range(ter.num_cols):
+            y = ter.goals[i, j, 0, 1]
+            for xa, xb in ter.obstacle_x[i, j]:
+                if xb - xa < 0.35:                                    # keep the far edge out of reach of inside points
+                    continue
+                pts += [(e + sgn * d, y) for e in (xa, xb) for d in offsets for sgn in (-1, 1)]
+    return torch.tensor(pts, dtype=torch.float32)
+
+
+def test_on_edge_within_edge_width_of_a_gap_edge(long_jump):
+    # paper: a foot is "on an edge" within 5 cm of it, on either side (take-off lip / pit wall)
+    s = T.HeightSampler(long_jump, "cpu")
+    assert long_jump.edge_width == 0.05
+    near, far, farther = (_gap_edge_points(long_jump, [d]) for d in (0.04, 0.06, 0.15))
+    assert len(near) >= 40
+    assert s.on_edge(near).all()
+    assert not s.on_edge(far).any() and not s.on_edge(farther).any()
+    # far from any edge: the start platform, the middle of the widest (1.2 m) gaps
+    i, j, k = np.unravel_index(np.argmax(long_jump.obstacle_value), long_jump.obstacle_value.shape)
+    y = long_jump.goals[i, j, 0, 1]
+    xy = torch.tensor([[long_jump.spawn_xy[i, j, 0], y], [long_jump.obstacle_x[i, j, k].mean(), y]])
+    assert not s.on_edge(xy).any()
+
+
+def test_on_edge_band_follows_edge_width():
+    ter = T.generate(env_cfg(terrain={"edge_width": 0.12}).terrain, task_cfg("long_jump").terrain)
+    s = T.HeightSampler(ter, "cpu")
+    assert s.on_edge(_gap_edge_points(ter, [0.04])).all() and s.on_edge(_gap_edge_points(ter, [0.10])).all()
+    assert not s.on_edge(_gap_edge_points(ter, [0.14])).any()
+
+
+def test_gap_metadata_is_the_built_gap(long_jump):
+    # the stored width / edges are those of the heightfield (ramp midpoint to ramp midpoint), not the nominal draw
+    ter, res = long_jump, long_jump.resolution
+    x0, y0 = ter.origin_xy
+    for j in range(ter.num_cols):
+        r = round((ter.goals[0, j, 0, 1] - y0) / res)
+        deep = np.nonzero(ter.heights[r] < -0.1)[0]                   # pit vertices (depth >= 0.2, roughness <= 0.02)
+        runs = np.split(deep, np.nonzero(np.diff(deep) > 1)[0] + 1)   # one run of vertices per gap, in x order
+        xs = ter.obstacle_x[:, j].reshape(-1, 2)
+        assert len(runs) == len(xs)
+        for run, (xa, xb), w in zip(runs, xs, ter.obstacle_value[:, j].ravel()):
+            assert w == pytest.approx(len(run) * res)
+            assert xa == pytest.approx(x0 + (run[0] - 0.5) * res)    # between the last flat and the first deep vertex
+            assert xb == pytest.approx(x0 + (run[-1] + 0.5) * res)
+            assert ter.ramp_x[r, run[0] - 1] and ter.ramp_x[r, run[-1]]
 
 
 def test_height_scan_sees_gap_and_platform(long_jump, high_jump):

@@ -87,20 +87,22 @@ def convergence_iteration(its, values, final: float, frac: float, window: int):
 # ----------------------------------------------------------------------------------------------------- jump ladder
 def ladder_rates(values: np.ndarray, cleared: np.ndarray, fell: np.ndarray, timeout_is_failure: bool = False,
                  decimals: int = 3) -> list[dict]:
-    """Success rate per obstacle value of a ladder of obstacles, one attempt per episode.
+    """Success rate per obstacle value of a ladder of obstacles: every obstacle an episode meets is one attempt.
 
     values (E, K): the obstacle values (gap width / platform height) of each episode's tile, in the order the robot
     meets them (increasing x); 0 or non-finite = no obstacle of the kind evaluated.  cleared (E,): how many of them
     the episode got past (the env's obstacles_cleared: obstacles are passed in order, so these are the first
     ``cleared``).  fell (E,): the episode ended in a fall (else a time-out or all goals reached).
 
-    For each distinct value v (rounded to ``decimals``), over the episodes whose tile holds v (first occurrence k):
+    Each obstacle is an attempt of its own, also when its value repeats in the tile (terrain widths are whole grid
+    cells, so a ladder holds each width more than once).  For each distinct value v (rounded to ``decimals``):
       tiles     episodes whose tile holds v
-      reached   episodes that got past everything before v and then either cleared v, or fell (or, with
-                timeout_is_failure, timed out) before clearing it -- i.e. really attempted v
-      cleared   episodes that got past (an obstacle of value) v
+      reached   obstacles of value v really attempted: the episode got past everything before it and then either
+                cleared it, or fell (or, with timeout_is_failure, timed out) before clearing it
+      cleared   obstacles of value v got past
       rate      cleared / reached       (success per attempt at v)
-      rate_tile cleared / tiles         (success from the start of the tile: includes the easier obstacles before)
+      rate_tile episodes past every copy of v / tiles  (success from the start of the tile: includes the easier
+                obstacles before)
     Returns one dict per value, increasing.
     """
     vals = np.round(np.asarray(values, dtype=np.float64), decimals)
@@ -111,28 +113,27 @@ def ladder_rates(values: np.ndarray, cleared: np.ndarray, fell: np.ndarray, time
         raise ValueError(f"cleared and fell must have shape ({E},), got {cl.shape} and {fl.shape}")
     rows = {}
     for e in range(E):
-        seen = set()
+        last = {}                                          # value -> index of its last copy in this tile
         for k in range(K):
             v = vals[e, k]
-            if not np.isfinite(v) or v <= 0 or v in seen:
+            if not np.isfinite(v) or v <= 0:
                 continue
-            seen.add(v)
-            # a value repeated later in the tile (the capped top of the ladder) counts once, at its first
-            # occurrence k: passing any later copy implies passing this one
-            r = rows.setdefault(float(v), {"value": float(v), "tiles": 0, "reached": 0, "cleared": 0})
-            r["tiles"] += 1
-            got_there = cl[e] >= k
-            passed = cl[e] >= k + 1
-            if passed:
+            last[float(v)] = k
+            r = rows.setdefault(float(v), {"value": float(v), "tiles": 0, "reached": 0, "cleared": 0,
+                                           "tiles_cleared": 0})
+            if cl[e] >= k + 1:                             # got past this obstacle
                 r["cleared"] += 1
                 r["reached"] += 1
-            elif got_there and (fl[e] or timeout_is_failure):
+            elif cl[e] == k and (fl[e] or timeout_is_failure):  # got to it and failed there
                 r["reached"] += 1
+        for v, k in last.items():
+            rows[v]["tiles"] += 1
+            rows[v]["tiles_cleared"] += int(cl[e] >= k + 1)
     out = []
     for v in sorted(rows):
         r = rows[v]
         r["rate"] = r["cleared"] / r["reached"] if r["reached"] else math.nan
-        r["rate_tile"] = r["cleared"] / r["tiles"] if r["tiles"] else math.nan
+        r["rate_tile"] = r.pop("tiles_cleared") / r["tiles"] if r["tiles"] else math.nan
         out.append(r)
     return out
 

@@ -1,5 +1,5 @@
 # Parkour environment (envs/parkour_env.py). Figures follow Extreme Parkour (EP, Cheng et al. 2023) unless noted.
-num_envs: 4096
+num_envs: 6144                  # paper Sec. III-A: N = 6144 robots (a GPU figure: CPU runs pass env.num_envs=64)
 episode_length_s: 20.0          # 1000 policy steps at 50 Hz
 action_scale: 0.25              # joint target = q_default + 0.25 a
 clip_actions: 4.8               # EP clips a at 1.2 / action_scale
@@ -24,8 +24,8 @@ terrain:
   num_obstacles: 6              # per tile -> 8 waypoints (start, 6 obstacles, end)
   lateral_offset: 0.4           # waypoint y offset ~ U(-0.4, 0.4) [m] (EP gap offsets)
   roughness: [0.01, 0.02]       # per-tile uniform noise amplitude [m] ("light": EP uses [0.02, 0.06])
-  edge_threshold: 0.1           # a height jump > 0.1 m between neighbouring cells is an edge
-  edge_width: 0.05              # clearance mask: cells within 5 cm of an edge
+  edge_threshold: 0.1           # a height jump > 0.1 m between neighbouring vertices (noise-free) is an edge
+  edge_width: 0.05              # clearance: a foot within 5 cm (along x / y) of an edge's ramp midpoint is on it
   seed: 0
 scan:                           # EP measured points, relative to the base, yaw-rotated
   x: [-0.45, 1.2, 12]
