@@ -32,7 +32,7 @@ sim:
   graph: true
   body_contact_sensor: true
 env:
-  num_envs: 64
+  num_envs: 6144
   episode_length_s: 20.0
   action_scale: 0.25
   clip_actions: 4.8
@@ -225,7 +225,7 @@ algo:
 runner:
   num_steps_per_env: 24
   max_iterations: 6000
-  save_interval: 50
+  save_interval: 25
   init_at_random_ep_len: true
   check_for_nan: true
   logger: tensorboard
@@ -239,8 +239,8 @@ runner:
     jit: true
     onnx: true
 job: pretrain
-device: cpu
+device: cuda:0
 seed: 1
-torch_threads: 1
-checkpoint: null
+torch_threads: null
+checkpoint: checkpoints/generalist/model.pt
 resume: false

@@ -181,7 +181,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, help="PNG of the curves")
     ap.add_argument("--csv", type=Path, help="summary CSV (default: --out with .csv; none without --out)")
     ap.add_argument("--pair", action="append", default=[], metavar="RUN:REF",
-                    help="% gap of RUN's last-K mean relative to REF's (labels or indices; repeat)")
+                    help="%% gap of RUN's last-K mean relative to REF's (labels or indices; repeat)")
     ap.add_argument("--last-k", type=int, default=int(st["last_k"]))
     ap.add_argument("--metric", default=st["metric"], help="progress.jsonl key")
     ap.add_argument("--tag", default=st["tensorboard_tag"], help="tensorboard tag (fallback)")
