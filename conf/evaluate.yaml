@@ -24,6 +24,7 @@ env:
 evaluate:
   out_json: null              # default: <run dir>/eval.json
   max_steps: null             # cap on policy steps (null: the episode length + 1)
+  progress_s: 30              # print a progress line at most this often during the episode (0: never)
 
 hydra:
   run:

@@ -126,6 +126,8 @@ def evaluate(cfg: DictConfig, xi, checkpoint: str, out_json: Path | None = None,
     max_steps = int(ev.get("max_steps") or env.max_episode_length + 1)
     obs = env.reset()
     env.reset_eval_stats()
+    progress_s = float(ev.get("progress_s") or 0)         # a 1000-step episode of many robots takes minutes on CPU
+    last_print = time.perf_counter()
     steps = 0
     with torch.inference_mode():
         while steps < max_steps:
@@ -133,8 +135,13 @@ def evaluate(cfg: DictConfig, xi, checkpoint: str, out_json: Path | None = None,
             if observe is not None:
                 observe(rew, dones)
             steps += 1
-            if bool((env.episode_stats()["episodes"] > 0).all()):
+            done = env.episode_stats()["episodes"] > 0
+            if bool(done.all()):
                 break
+            if progress_s and time.perf_counter() - last_print >= progress_s:
+                last_print = time.perf_counter()
+                print(f"[evaluate] ξ={[round(float(v), 3) for v in xi_arr]} step {steps}/{max_steps}: "
+                      f"{int(done.sum())}/{n} episodes done ({last_print - t0:.0f} s)", flush=True)
     stats = env.episode_stats(reduce="first")
     finished = stats["episodes"] > 0
     if not bool(finished.all()):

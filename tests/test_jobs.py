@@ -94,9 +94,12 @@ def test_finetune_loads_actor_and_critic_not_optimizer_then_evaluate(pretrained,
     # evaluate the fine-tuned checkpoint through the CLI front end
     target = tmp_path / "eval.json"
     rc = cli.main("evaluate", [*SMOKE, f"checkpoint={out['checkpoint']}", "morphology.xi=[1.2,0.8,1.1,0.9]",
-                               f"hydra.run.dir={tmp_path / 'ev'}", f"evaluate.out_json={target}"])
+                               f"hydra.run.dir={tmp_path / 'ev'}", f"evaluate.out_json={target}",
+                               "evaluate.progress_s=1e-9"])
     printed = capsys.readouterr().out
     assert rc == 0
+    progress = [ln for ln in printed.splitlines() if ln.startswith("[evaluate]")]
+    assert progress and "episodes done" in progress[0]    # a long evaluation says how far it is
     res = json.loads(target.read_text())
     assert res["episodes"] == 4 and len(res["returns"]) == 4
     assert res["mean_return"] == pytest.approx(np.mean(res["returns"]))
