@@ -403,10 +403,9 @@ class ParkourEnv(VecEnv):
     def _rewards(self, st):
         rc = self._env.rewards
         s, dt = self.sim, self.dt
-        on_edge = self.sampler.on_edge(s.foot_pos[..., :2])
         fn = {
             "goal_tracking": lambda: R.goal_tracking(st["lin_vel_w"], st["pos"][:, :2], st["goal_xy"], self.v_cmd),
-            "clearance": lambda: R.clearance(st["contact"], on_edge)
+            "clearance": lambda: R.clearance(st["contact"], self.sampler.on_edge(s.foot_pos[..., :2]))
             * (self.terrain_levels > int(rc.clearance_above_level)).float(),
             "yaw_tracking": lambda: R.yaw_tracking(st["yaw"], st["target_yaw"]),
             "lin_vel_z": lambda: R.lin_vel_z(st["lin_vel_b"]),
