@@ -105,15 +105,21 @@ def generate(env_terrain_cfg, task_cfg, seed: int | None = None) -> Terrain:
     def cells(m):
         return int(round(m / res))
 
-    def span(xa, length):
-        # vertex columns [ca, cb) of an obstacle drawn at world xa in the tile at (x0, c0): its length snapped to whole
-        # cells, so a width / length ladder stays monotone on the grid
-        ca = c0 + cells(xa - x0)
-        return ca, ca + cells(length)
+    def vertex(x):
+        # vertex column of world x in the current tile (x0, c0)
+        return c0 + cells(x - x0)
 
     def edge_x(c):
         # world x of the edge that starts / ends at vertex c: the midpoint of the ramp between vertices c - 1 and c
         return origin[0] + (c - 0.5) * res
+
+    def block(x, length, z):
+        # set vertex columns [ca, cb) of the current tile's rows to z for an obstacle drawn at world x, its length
+        # snapped to whole cells (so a width / length ladder stays monotone on the grid); returns its built edges
+        ca = vertex(x)
+        cb = ca + cells(length)
+        base[ys, ca:cb] = z
+        return edge_x(ca), edge_x(cb)
 
     tl, tw, bc = cells(L), cells(W), cells(border)
     nx, ny = R * tl + 2 * bc + 1, C * tw + 2 * bc + 1
@@ -169,11 +175,10 @@ def generate(env_terrain_cfg, task_cfg, seed: int | None = None) -> Terrain:
                     w = _lerp(p["width"], d)
                     margin = float(p["landing"])
                     _fits(kind, w + 2 * margin, slot)
-                    ca, cb = span(s0 + rng.uniform(margin, max(margin, slot - w - margin)), w)
+                    x = s0 + rng.uniform(margin, max(margin, slot - w - margin))
                     dep = rng.uniform(*p["depth"])
-                    base[ys, ca:cb] = -dep
+                    xa, xb = block(x, w, -dep)
                     depth_out[i, j, k] = dep
-                    xa, xb = edge_x(ca), edge_x(cb)
                     gx, v = (xa + xb) / 2, xb - xa
                 elif kind == "platform":
                     p = params["platform"]
@@ -181,25 +186,22 @@ def generate(env_terrain_cfg, task_cfg, seed: int | None = None) -> Terrain:
                     ln = rng.uniform(*p["length"])
                     _fits(kind, float(p["length"][0]) + 2 * float(p["approach"]), slot)
                     ln = min(ln, slot - 2 * float(p["approach"]))
-                    ca, cb = span(s0 + rng.uniform(float(p["approach"]), slot - ln - float(p["approach"]) + 1e-9), ln)
-                    base[ys, ca:cb] = h
-                    xa, xb = edge_x(ca), edge_x(cb)
+                    x = s0 + rng.uniform(float(p["approach"]), slot - ln - float(p["approach"]) + 1e-9)
+                    xa, xb = block(x, ln, h)
                     gx, v = (xa + xb) / 2, h
                 elif kind == "hurdle":
                     p = params["hurdle"]
                     h = rng.uniform(_lerp(p["height_lo"], d), _lerp(p["height_hi"], d))
                     t = _lerp(p["thickness"], d)
                     _fits(kind, t + 2 * float(p["approach"]), slot)
-                    ca, cb = span(s0 + rng.uniform(float(p["approach"]), slot - t - float(p["approach"])), t)
-                    base[ys, ca:cb] = h
-                    xa, xb = edge_x(ca), edge_x(cb)
+                    xa, xb = block(s0 + rng.uniform(float(p["approach"]), slot - t - float(p["approach"])), t, h)
                     gx, v = (xa + xb) / 2, h
                 elif kind == "step":
                     # up-then-down stair: the first half of the obstacles climb by h, the second half descend
                     p = params["step"]
                     h = _lerp(p["height"], d)
                     up = k < n_obs // 2
-                    ca = span(s0 + slot / 2, 0)[0]                 # riser at mid-slot, tread to the slot end
+                    ca = vertex(s0 + slot / 2)                     # riser at mid-slot, tread to the slot end
                     level = level + h if up else level - h
                     base[ys, ca: c0 + tl] = level                  # later risers overwrite the rest of the tile
                     xa, xb = edge_x(ca), s0 + slot
