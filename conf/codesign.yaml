@@ -18,6 +18,7 @@ job: codesign
 device: cpu
 seed: 1
 torch_threads: null          # CPU threads for torch; null = torch default (experiment=smoke: 1)
+cuda_tf32: true              # TF32 tensor-core matmuls on CUDA (policy, critic, PPO update); no effect on CPU
 checkpoint: checkpoints/generalist/model.pt  # the pretrained generalist (shipped: see its MODEL_CARD.md); any model_<it>.pt
 resume: true                  # a run_dir that already holds a record is continued (false: refuse it)
 run_dir: runs/codesign/${task.name}-${codesign.method}

@@ -15,6 +15,7 @@ job: evaluate
 device: cpu
 seed: 1
 torch_threads: null          # CPU threads for torch; null = torch default (experiment=smoke: 1)
+cuda_tf32: true              # TF32 tensor-core matmuls on CUDA (policy, critic, PPO update); no effect on CPU
 checkpoint: ???
 resume: false
 

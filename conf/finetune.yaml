@@ -16,6 +16,7 @@ job: finetune
 device: cpu
 seed: 1
 torch_threads: null          # CPU threads for torch; null = torch default (experiment=smoke: 1)
+cuda_tf32: true              # TF32 tensor-core matmuls on CUDA (policy, critic, PPO update); no effect on CPU
 checkpoint: ???               # path to a pretrained model_<it>.pt, or null for standard training
 resume: false
 

@@ -16,6 +16,7 @@ job: heatmap
 device: cpu
 seed: 1
 torch_threads: null          # CPU threads for torch; null = torch default (experiment=smoke: 1)
+cuda_tf32: true              # TF32 tensor-core matmuls on CUDA (policy, critic, PPO update); no effect on CPU
 checkpoint: checkpoints/generalist/model.pt  # the policy to map (default: the shipped one): the generalist, or the starting point of per-cell fine-tunes
 resume: true                  # an out_dir holding this heatmap's record is continued (false: refuse it)
 out_dir: null                 # default runs/heatmap/<task>-<generalist|finetuned>

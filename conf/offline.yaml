@@ -20,6 +20,7 @@ job: offline
 device: cpu
 seed: 1
 torch_threads: null
+cuda_tf32: true              # TF32 tensor-core matmuls on CUDA (policy, critic, PPO update); no effect on CPU
 checkpoint: checkpoints/generalist/model.pt  # the pretrained generalist the experts start from
 resume: true                  # an out_dir of the same method and config is continued (false: refuse it)
 out_dir: null                 # default runs/offline/<task>-<method>

@@ -16,6 +16,7 @@ job: pretrain
 device: cpu                   # cpu | cuda:0
 seed: 1
 torch_threads: null          # CPU threads for torch; null = torch default (experiment=smoke: 1)
+cuda_tf32: true              # TF32 tensor-core matmuls on CUDA (policy, critic, PPO update); no effect on CPU
 checkpoint: null              # optional warm start (actor + critic, fresh optimizer)
 resume: false                 # continue the run in hydra.run.dir from its last model_<it>.pt
 

@@ -29,8 +29,9 @@ from parkour.train_cfg import build_train_cfg
 REPO = Path(__file__).resolve().parents[1]
 CONF_DIR = REPO / "conf"
 CHECKPOINT_RE = re.compile(r"^model_(\d+)\.pt$")
-# What a resumed run may change on the command line; everything else comes from the run dir's saved overrides.
-RESUME_MUTABLE = ("device", "runner.max_iterations", "runner.save_interval")
+# What a resumed run may change on the command line (where it runs, how long, how fast; not what it learns);
+# everything else comes from the run dir's saved overrides.
+RESUME_MUTABLE = ("device", "runner.max_iterations", "runner.save_interval", "torch_threads", "cuda_tf32")
 # Overrides that locate the run rather than configure it.
 RUN_LOCATION_KEYS = ("resume", "hydra.run.dir")
 META_FORMAT = "parkour-codesign/1"
@@ -111,6 +112,11 @@ def configure_torch(cfg: DictConfig) -> None:
     n = cfg.get("torch_threads")
     if n:
         torch.set_num_threads(int(n))
+    # cfg.cuda_tf32: TF32 tensor cores for fp32 matmuls/convolutions on CUDA (10-bit mantissa products, fp32
+    # accumulation), as Isaac Lab's rsl-rl scripts set it; the CPU backend is left alone.
+    tf32 = bool(cfg.get("cuda_tf32", False))
+    torch.backends.cuda.matmul.allow_tf32 = tf32
+    torch.backends.cudnn.allow_tf32 = tf32
 
 
 def seed_everything(seed: int) -> None:

@@ -132,6 +132,16 @@ def test_resume_after_kill_continues_iteration_count(tmp_path):
     assert its[-(11 - k):] == list(range(k + 1, 12))  # the resumed run started right after the last checkpoint
 
 
+def test_resume_may_change_where_and_how_fast_but_not_what(tmp_path):
+    (tmp_path / "overrides.json").write_text(json.dumps(["device=cuda:0", "env.num_envs=6144"]))
+    got = jobs.resume_overrides(tmp_path, ["resume=true", f"hydra.run.dir={tmp_path}", "device=cpu",
+                                           "cuda_tf32=false", "torch_threads=1", "env.num_envs=6144"])
+    assert got == ["env.num_envs=6144", "device=cpu", "cuda_tf32=false", "torch_threads=1"]
+    for changes_the_run in ("env.num_envs=64", "algo.gamma_reg=0.9", "sim.iterations=4"):
+        with pytest.raises(jobs.JobError, match="would change it"):
+            jobs.resume_overrides(tmp_path, [changes_the_run])
+
+
 def _fails(job, args, capsys):
     rc = cli.main(job, args)
     err = capsys.readouterr().err.strip()
