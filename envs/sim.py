@@ -61,8 +61,9 @@ class QuadrupedSim:
             self._trunk_mass = float(self.model.body_mass.numpy()[lay.trunk])
             self.solver = newton.solvers.SolverMuJoCo(
                 self.model, solver=str(c.solver), integrator=str(c.integrator), cone=str(c.cone),
-                iterations=int(c.iterations), ls_iterations=int(c.ls_iterations),
-                nconmax=int(c.nconmax), njmax=int(c.njmax), use_mujoco_contacts=True)
+                iterations=int(c.iterations), ls_iterations=int(c.ls_iterations), tolerance=float(c.tolerance),
+                ccd_iterations=int(c.ccd_iterations), nconmax=int(c.nconmax), njmax=int(c.njmax),
+                use_mujoco_contacts=True)
             self.state_0, self.state_1 = self.model.state(), self.model.state()
             self.control = self.model.control()
             # Contacts buffer (storage only) into which SolverMuJoCo exports its native contacts + forces.

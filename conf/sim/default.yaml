@@ -22,6 +22,10 @@ integrator: implicitfast
 cone: pyramidal
 iterations: 10         # MuJoCo solver iterations
 ls_iterations: 10      # line-search iterations
+# Early exit of the solver iterations: a world stops when its cost improves by less than this (relative). On the GPU
+# the captured loop runs while any world is still improving, so with thousands of worlds it mostly runs `iterations`.
+tolerance: 1.0e-8      # MuJoCo's default
+ccd_iterations: 35     # GJK/EPA iterations of the convex (box/sphere vs heightfield prism) collision; MuJoCo's default
 nconmax: 48            # contacts per world (MuJoCo-Warp raises 32 to 40; feet, knees, trunk on rough terrain)
 njmax: 208             # constraint rows per world (pyramidal cone: 4 rows per contact + 12 joint limits + margin)
 graph: true            # capture the policy step in a Warp graph (CUDA graph on GPU, Warp's CPU graph on CPU)
