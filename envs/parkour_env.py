@@ -267,6 +267,28 @@ class ParkourEnv(VecEnv):
         lo, hi = morph.validate_bounds(self.cfg.morphology.bounds)
         return self.set_morphology(self._rng.uniform(lo, hi, size=(k, 4)), env_ids)
 
+    def curriculum_state(self) -> dict:
+        """What a resumed training run needs to continue the terrain curriculum where it stopped (every robot's
+        level and column, on CPU) and the policy-step counter that times the pushes; ParkourRunner saves it in
+        every checkpoint. The rest of the env is rebuilt identically from the config and seed."""
+        return {"terrain_levels": self.terrain_levels.cpu().clone(), "terrain_cols": self.terrain_cols.cpu().clone(),
+                "common_step_counter": int(self.common_step_counter)}
+
+    def load_curriculum_state(self, state: dict) -> TensorDict:
+        """Put every robot back on the level and column of ``state`` (from curriculum_state) and start new episodes
+        there; returns the observations. A state of another robot count or terrain size is refused."""
+        lv = torch.as_tensor(state["terrain_levels"], dtype=torch.long)
+        col = torch.as_tensor(state["terrain_cols"], dtype=torch.long)
+        n, rows, cols = self.num_envs, self.terrain.num_rows, self.terrain.num_cols
+        if lv.shape != (n,) or col.shape != (n,):
+            raise ValueError(f"curriculum state of {lv.numel()} robots, this env has {n}")
+        if lv.min() < 0 or lv.max() >= rows or col.min() < 0 or col.max() >= cols:
+            raise ValueError(f"curriculum state outside this terrain's {rows} levels x {cols} columns")
+        self.terrain_levels.copy_(lv.to(self.device))
+        self.terrain_cols.copy_(col.to(self.device))
+        self.common_step_counter = int(state.get("common_step_counter", 0))
+        return self.reset()
+
     def reset(self) -> TensorDict:
         """Reset every world (new episode everywhere, no statistics recorded) and return the observations."""
         return self._reset_mask(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))

@@ -208,6 +208,8 @@ class ParkourRunner(OnPolicyRunner):
     def save(self, path: str, infos: dict | None = None) -> None:
         saved = self.alg.save()
         saved["iter"] = self.current_learning_iteration
+        if hasattr(self.env, "curriculum_state"):  # terrain levels: a resumed run goes on climbing from there
+            saved["env_state"] = self.env.curriculum_state()
         saved["infos"] = self.meta if infos is None else infos
         tmp = f"{path}.tmp"
         torch.save(saved, tmp)
@@ -361,7 +363,16 @@ def train(cfg: DictConfig, run_dir: Path, init_checkpoint: str | None = None, ov
         check_compatible(ckpt, resume_from, runner)
         runner.alg.load(ckpt, None, strict=True)
         runner.current_learning_iteration = int(ckpt["iter"])
-        print(f"[{cfg.job}] resuming {run_dir} from {resume_from.name} (iteration {ckpt['iter']})", flush=True)
+        restored = ""
+        if ckpt.get("env_state") is not None and hasattr(env, "load_curriculum_state"):
+            # With torchrun every rank gets rank 0's levels (its robots are the ones saved): same distribution.
+            try:
+                env.load_curriculum_state(ckpt["env_state"])
+            except ValueError as e:
+                raise JobError(f"cannot resume {resume_from}: {one_line(e)}") from None
+            restored = f", mean terrain level {env.terrain_levels.float().mean().item():.2f}"
+        print(f"[{cfg.job}] resuming {run_dir} from {resume_from.name} (iteration {ckpt['iter']}{restored})",
+              flush=True)
     elif init is not None:
         check_compatible(init, init_checkpoint, runner)
         # Fine-tuning: actor and critic (with their normalizers), a fresh optimizer, iterations from 0.

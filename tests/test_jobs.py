@@ -132,6 +132,48 @@ def test_resume_after_kill_continues_iteration_count(tmp_path):
     assert its[-(11 - k):] == list(range(k + 1, 12))  # the resumed run started right after the last checkpoint
 
 
+def test_resume_puts_every_robot_back_on_its_terrain_level(tmp_path, monkeypatch, capsys):
+    run = tmp_path / "climbed"
+    args = [*SMOKE, "runner.max_iterations=3", f"hydra.run.dir={run}"]
+    assert cli.main("pretrain", [*args[:1], "runner.max_iterations=2", *args[2:]]) == 0
+    ck = torch.load(run / "model_1.pt", weights_only=False)
+    state = ck["env_state"]
+    n = len(state["terrain_levels"])
+    assert n == 4 and state["terrain_cols"].shape == (4,)
+    # pretend the robots had climbed: a level pattern the curriculum's initial draw would not give
+    climbed = torch.tensor([1, 0, 1, 1])
+    ck["env_state"] = {**state, "terrain_levels": climbed, "common_step_counter": 123}
+    torch.save(ck, run / "model_1.pt")
+
+    seen = {}
+
+    class Probe:  # runs after the checkpoint is loaded, before training goes on
+        def attach(self, runner, cfg):
+            env = runner.env
+            seen.update(levels=env.terrain_levels.cpu().clone(), cols=env.terrain_cols.cpu().clone(),
+                        steps=env.common_step_counter, spawn=env.env_spawn[:, :2].cpu().clone(),
+                        tile_spawn=env.tile_spawn[env.terrain_levels, env.terrain_cols].cpu().clone())
+
+        def summary(self):
+            return {}
+
+    monkeypatch.setattr(api, "_callbacks", lambda cfg: [Probe()])
+    assert cli.main("pretrain", [*args, "resume=true"]) == 0
+    assert torch.equal(seen["levels"], climbed) and torch.equal(seen["cols"], state["terrain_cols"])
+    assert seen["steps"] == 123
+    torch.testing.assert_close(seen["spawn"], seen["tile_spawn"])  # respawned on the restored tiles
+    assert "mean terrain level 0.75" in capsys.readouterr().out
+
+    # a state of another robot count is refused in one line; the run dir is left as it was
+    ck = torch.load(run / "model_2.pt", weights_only=False)
+    ck["env_state"]["terrain_levels"] = torch.zeros(5, dtype=torch.long)
+    torch.save(ck, run / "model_2.pt")
+    before = {p.name: p.stat().st_mtime_ns for p in run.iterdir()}
+    err = _fails("pretrain", [*SMOKE, "runner.max_iterations=4", f"hydra.run.dir={run}", "resume=true"], capsys)
+    assert "curriculum state of 5 robots, this env has 4" in err
+    assert {p.name: p.stat().st_mtime_ns for p in run.iterdir()} == before
+
+
 def test_resume_may_change_where_and_how_fast_but_not_what(tmp_path):
     (tmp_path / "overrides.json").write_text(json.dumps(["device=cuda:0", "env.num_envs=6144"]))
     got = jobs.resume_overrides(tmp_path, ["resume=true", f"hydra.run.dir={tmp_path}", "device=cpu",
