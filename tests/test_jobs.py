@@ -134,8 +134,8 @@ def test_resume_after_kill_continues_iteration_count(tmp_path):
 
 def test_resume_puts_every_robot_back_on_its_terrain_level(tmp_path, monkeypatch, capsys):
     run = tmp_path / "climbed"
-    args = [*SMOKE, "runner.max_iterations=3", f"hydra.run.dir={run}"]
-    assert cli.main("pretrain", [*args[:1], "runner.max_iterations=2", *args[2:]]) == 0
+    where = f"hydra.run.dir={run}"
+    assert cli.main("pretrain", [*SMOKE, "runner.max_iterations=2", where]) == 0
     ck = torch.load(run / "model_1.pt", weights_only=False)
     state = ck["env_state"]
     n = len(state["terrain_levels"])
@@ -158,7 +158,7 @@ def test_resume_puts_every_robot_back_on_its_terrain_level(tmp_path, monkeypatch
             return {}
 
     monkeypatch.setattr(api, "_callbacks", lambda cfg: [Probe()])
-    assert cli.main("pretrain", [*args, "resume=true"]) == 0
+    assert cli.main("pretrain", [*SMOKE, "runner.max_iterations=3", where, "resume=true"]) == 0
     assert torch.equal(seen["levels"], climbed) and torch.equal(seen["cols"], state["terrain_cols"])
     assert seen["steps"] == 123
     torch.testing.assert_close(seen["spawn"], seen["tile_spawn"])  # respawned on the restored tiles
@@ -169,7 +169,7 @@ def test_resume_puts_every_robot_back_on_its_terrain_level(tmp_path, monkeypatch
     ck["env_state"]["terrain_levels"] = torch.zeros(5, dtype=torch.long)
     torch.save(ck, run / "model_2.pt")
     before = {p.name: p.stat().st_mtime_ns for p in run.iterdir()}
-    err = _fails("pretrain", [*SMOKE, "runner.max_iterations=4", f"hydra.run.dir={run}", "resume=true"], capsys)
+    err = _fails("pretrain", [*SMOKE, "runner.max_iterations=4", where, "resume=true"], capsys)
     assert "curriculum state of 5 robots, this env has 4" in err
     assert {p.name: p.stat().st_mtime_ns for p in run.iterdir()} == before
 
