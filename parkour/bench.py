@@ -57,7 +57,10 @@ def bench_ppo(env, cfg, iterations: int, profile_top: int = 0) -> dict:
             obs = ppo_iteration(alg, env, obs, steps, timer)
         wall = time.perf_counter() - t0
     if profile_top:
-        print(profile_kernels(lambda: ppo_iteration(alg, env, obs, steps), dev, profile_top), flush=True)
+        try:  # the profiler is a diagnostic: a CUPTI failure must not cost the timing row measured above
+            print(profile_kernels(lambda: ppo_iteration(alg, env, obs, steps), dev, profile_top), flush=True)
+        except Exception as e:  # noqa: BLE001
+            print(f"(--profile failed: {type(e).__name__}: {e})", flush=True)
     tot = timer.total
     samples = env.num_envs * steps * iterations
     return {
