@@ -33,6 +33,21 @@ log = logging.getLogger(__name__)
 warnings.filterwarnings("ignore", message="MuJoCo dependency version mismatch", category=newton.NewtonWarning)
 
 
+def mute_solver_limit_warnings(mjw_model) -> None:
+    """Stop MuJoCo-Warp printing "(linesearch) iterations limit reached" from inside its kernels.
+
+    With a deliberately small solver budget (MuJoCo Playground's quadrupeds run 1 iteration / 5 line-search
+    iterations) nearly every world hits the limit on every substep, and the device-side printf then dominates the
+    step: on the H200 at 6144 robots, 1/5 ran at 124 k env-steps/s against 480 k at 10/10 while printing 2.6 M
+    lines (session 6, docs/performance.md). MuJoCo-Warp still records the overflow bits per world; only the print
+    goes. The mask is a compile-time constant of the solver kernels, so set it before the first step.
+    """
+    from mujoco_warp import OverflowType
+
+    limits = int(OverflowType.ITERATIONS) | int(OverflowType.LS_ITERATIONS)
+    mjw_model.opt.warn_overflow = int(mjw_model.opt.warn_overflow) & ~limits
+
+
 class QuadrupedSim:
     """N separate worlds, one robot each (topology shared, per-world morphology), one shared static terrain."""
 
@@ -64,6 +79,8 @@ class QuadrupedSim:
                 iterations=int(c.iterations), ls_iterations=int(c.ls_iterations), tolerance=float(c.tolerance),
                 ccd_iterations=int(c.ccd_iterations), nconmax=int(c.nconmax), njmax=int(c.njmax),
                 use_mujoco_contacts=True)
+            if not bool(c.get("solver_limit_warnings", True)):  # configs saved before the key: warnings on
+                mute_solver_limit_warnings(self.solver.mjw_model)
             self.state_0, self.state_1 = self.model.state(), self.model.state()
             self.control = self.model.control()
             # Contacts buffer (storage only) into which SolverMuJoCo exports its native contacts + forces.

@@ -7,6 +7,9 @@ from __future__ import annotations
 
 import itertools
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -265,3 +268,27 @@ def test_spawn_tilts_the_trunk_so_all_four_feet_touch_flat_ground(fresh):
     np.testing.assert_allclose(feet_z, morph.template().foot_radius + 0.02, atol=0.003)
     hold(fresh, 1.0)
     assert np.isfinite(fresh.joint_vel.numpy()).all() and fresh.joint_vel.abs().max() < 5.0  # settled, no blow-up
+
+
+_LIMIT_PRINTS = """
+import sys, numpy as np, torch
+from omegaconf import OmegaConf
+from envs.sim import QuadrupedSim
+from envs.stand import CONF
+c = OmegaConf.load(CONF)
+c.iterations, c.ls_iterations, c.graph = 1, 1, False  # a budget every world exhausts on every substep
+c.solver_limit_warnings = sys.argv[1] == "true"
+sim = QuadrupedSim(np.ones((2, 4)), cfg=c, device="cpu")
+for _ in range(3):
+    sim.step(torch.zeros(2, 12))
+"""
+
+
+@pytest.mark.parametrize("warnings_on", [True, False])
+def test_solver_limit_warnings_false_silences_the_in_kernel_prints(warnings_on):
+    # MuJoCo-Warp prints from inside its kernels (C stdout), which only a separate process captures reliably.
+    out = subprocess.run([sys.executable, "-c", _LIMIT_PRINTS, str(warnings_on).lower()], capture_output=True,
+                         text=True, timeout=600, cwd=Path(__file__).resolve().parents[1])
+    assert out.returncode == 0, out.stderr[-2000:]
+    prints = out.stdout.count("iterations limit reached")
+    assert (prints > 0) if warnings_on else (prints == 0), f"{prints} limit prints with warnings_on={warnings_on}"

@@ -26,6 +26,9 @@ ls_iterations: 10      # line-search iterations
 # the captured loop runs while any world is still improving, so with thousands of worlds it mostly runs `iterations`.
 tolerance: 1.0e-8      # MuJoCo's default
 ccd_iterations: 35     # GJK/EPA iterations of the convex (box/sphere vs heightfield prism) collision; MuJoCo's default
+# MuJoCo-Warp prints "iterations limit reached" from its kernels whenever a world uses the whole budget. Set false
+# with a small budget (e.g. iterations=1 ls_iterations=5): the prints, not the solver, then dominate the GPU step.
+solver_limit_warnings: true
 nconmax: 48            # contacts per world (MuJoCo-Warp raises 32 to 40; feet, knees, trunk on rough terrain)
 njmax: 208             # constraint rows per world (pyramidal cone: 4 rows per contact + 12 joint limits + margin)
 graph: true            # capture the policy step in a Warp graph (CUDA graph on GPU, Warp's CPU graph on CPU)
