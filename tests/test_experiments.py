@@ -286,3 +286,12 @@ def test_cli_argument_errors(tmp_path):
     assert dr_comparison.main(["--checkpoint", "a=/missing.pt", "--checkpoint", "b=/missing.pt",
                                "--out-dir", str(tmp_path / "o")]) == 2   # one-line error, exit 2
     assert not (tmp_path / "o").exists()
+
+
+def test_plotted_curve_breaks_where_iterations_are_missing():
+    # a log that lost iterations 3-5 (machine reclaimed before they were copied back) must not be bridged by a line
+    x, y = curves.break_at_gaps([0, 1, 2, 6, 7], [1.0, 2.0, 3.0, 7.0, 8.0])
+    assert np.isnan(x[3]) and np.isnan(y[3])
+    assert np.array_equal(x[~np.isnan(x)], [0, 1, 2, 6, 7]) and np.array_equal(y[~np.isnan(y)], [1, 2, 3, 7, 8])
+    x, y = curves.break_at_gaps(np.arange(5), np.arange(5.0))
+    assert not np.isnan(x).any() and len(y) == 5

@@ -27,6 +27,8 @@ sim:
   cone: pyramidal
   iterations: 10
   ls_iterations: 10
+  tolerance: 1.0e-08
+  ccd_iterations: 35
   nconmax: 48
   njmax: 208
   graph: true
@@ -242,5 +244,6 @@ job: pretrain
 device: cuda:0
 seed: 1
 torch_threads: null
+cuda_tf32: true
 checkpoint: checkpoints/generalist/model.pt
-resume: false
+resume: true

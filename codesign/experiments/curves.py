@@ -132,6 +132,14 @@ def summarize(labels, curves, last_k: int, frac: float, window: int, pairs, seco
     return runs, gaps
 
 
+def break_at_gaps(its, *series) -> tuple[np.ndarray, ...]:
+    """its and each series with a NaN inserted wherever iterations are missing (a log lost to a reclaimed machine),
+    so a plotted line stops there instead of drawing a straight segment across the gap."""
+    its = np.asarray(its, dtype=np.float64)
+    at = np.flatnonzero(np.diff(its) > 1) + 1
+    return tuple(np.insert(np.asarray(a, dtype=np.float64), at, np.nan) for a in (its, *series))
+
+
 def plot(labels, curves, out: Path, smooth: int, ylabel: str, title: str | None) -> None:
     import matplotlib
 
@@ -140,9 +148,10 @@ def plot(labels, curves, out: Path, smooth: int, ylabel: str, title: str | None)
 
     fig, ax = plt.subplots(figsize=(7, 4.2), layout="constrained")
     for lab, (its, v, _) in zip(labels, curves):
-        line, = ax.plot(its, S.moving_average(v, smooth), label=lab, lw=1.4)
+        x, y, raw = break_at_gaps(its, S.moving_average(v, smooth), v)
+        line, = ax.plot(x, y, label=lab, lw=1.4)
         if smooth > 1:  # the raw curve faintly behind the smoothed one
-            ax.plot(its, v, color=line.get_color(), alpha=0.2, lw=0.8)
+            ax.plot(x, raw, color=line.get_color(), alpha=0.2, lw=0.8)
     ax.set_xlabel("iteration")
     ax.set_ylabel(ylabel)
     if title:
