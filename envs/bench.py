@@ -14,6 +14,7 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
+import numpy as np
 import torch
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
@@ -62,6 +63,48 @@ def timed_physics(env, timer: PhaseTimer):
         yield
     finally:
         env.sim.step = sim_step
+
+
+PARTS = ("trunk", "thigh", "calf", "foot")
+
+
+@contextmanager
+def contacts_off(parts):
+    """Diagnostic, not a physics mode: models built inside the block have the collision shapes of ``parts`` (of
+    PARTS) colliding with nothing, so a bench row attributes the contact cost to the parts (the robots' dynamics
+    change, and the collision-penalty sensor reads zero for those parts)."""
+    import newton
+
+    from envs import sim as sim_module
+
+    bad = sorted(set(parts) - set(PARTS))
+    if bad:
+        raise SystemExit(f"--contacts-off: unknown part(s) {bad}; known: {list(PARTS)}")
+    build = sim_module.build_model
+
+    def build_without(cfg, *args, **kwargs):
+        model, lay = build(cfg, *args, **kwargs)
+        body, kind = model.shape_body.numpy(), model.shape_type.numpy()
+        local = np.where(body >= 0, body % lay.bodies_per_world, -1)
+        off = np.zeros(len(body), bool)
+        if "trunk" in parts:
+            off |= local == lay.trunk
+        if "thigh" in parts:
+            off |= np.isin(local, lay.thigh)
+        if "calf" in parts:
+            off |= np.isin(local, lay.calf) & (kind == int(newton.GeoType.BOX))
+        if "foot" in parts:
+            off |= np.isin(local, lay.calf) & (kind == int(newton.GeoType.SPHERE))
+        flags = model.shape_flags.numpy()
+        flags[off] &= ~int(newton.ShapeFlags.COLLIDE_SHAPES)
+        model.shape_flags.assign(flags)
+        return model, lay
+
+    sim_module.build_model = build_without
+    try:
+        yield
+    finally:
+        sim_module.build_model = build
 
 
 def bench_env(env, steps: int, warmup: int) -> dict:
@@ -116,6 +159,9 @@ def add_common_args(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--warmup", type=int, default=5)
     ap.add_argument("--homogeneous", action="store_true", help="only identical nominal robots")
     ap.add_argument("--homogeneous-too", action="store_true", help="heterogeneous and homogeneous rows")
+    ap.add_argument("--contacts-off", nargs="+", default=[], metavar="PART",
+                    help=f"diagnostic: these parts collide with nothing ({', '.join(PARTS)}), to attribute the "
+                         "contact cost")
     ap.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. task=long_jump")
 
 
@@ -130,7 +176,8 @@ def run(args, extra_columns=None) -> list[dict]:
         for homogeneous in modes:
             cfg = load_config(args.device, n, homogeneous, args.overrides)
             t = time.perf_counter()
-            env = ParkourEnv(cfg, cfg.device)
+            with contacts_off(args.contacts_off):
+                env = ParkourEnv(cfg, cfg.device)
             row = {"N": n, "xi": "homogeneous" if homogeneous else "heterogeneous",
                    "build_s": time.perf_counter() - t, **bench_env(env, steps, args.warmup)}
             if extra_columns is not None:

@@ -125,8 +125,23 @@ def layout_of(model: newton.Model) -> Layout:
     )
 
 
+def block_bounds(n: int, block: int) -> list[tuple[int, int]]:
+    """Vertex ranges [a, b] (inclusive) that split n vertices into blocks of ``block`` cells; neighbours share their
+    boundary vertex, so the blocks' prisms tile the field's cells exactly once."""
+    block = max(1, int(block))
+    starts = list(range(0, max(n - 1, 1), block))
+    return [(a, min(a + block, n - 1)) for a in starts]
+
+
 def add_terrain(builder: newton.ModelBuilder, cfg, heights, resolution: float, origin_xy) -> None:
-    """Shared static terrain (world -1): a ground plane, or one heightfield + a safety plane below it."""
+    """Shared static terrain (world -1): a ground plane, or the heightfield (as blocks) + a safety plane below it.
+
+    ``cfg.hfield_block`` = [bx, by] metres splits the field into block heightfields of that size. The geometry is the
+    same (each block keeps its boundary vertices, and its prisms reach down to the whole field's floor as the single
+    field's do), but MuJoCo-Warp culls a (geom, heightfield) pair by the heightfield's own box before its GJK loop
+    over prisms: against one field spanning the map every geom below the highest platform anywhere runs that loop;
+    against blocks, a trunk or a swing foot above the local block is dropped in the broadphase or the pair filter.
+    """
     terrain = newton.ModelBuilder.ShapeConfig(mu=float(cfg.terrain_friction), ke=float(cfg.contact_ke),
                                               kd=float(cfg.contact_kd), gap=float(cfg.rigid_gap))
     if heights is None:
@@ -134,15 +149,32 @@ def add_terrain(builder: newton.ModelBuilder, cfg, heights, resolution: float, o
         return
     h = np.asarray(heights, dtype=np.float32)
     ny, nx = h.shape
+    floor = float(h.min())
+    block = cfg.get("hfield_block")
+    bx, by = (nx - 1, ny - 1) if block is None else (int(round(float(block[0]) / resolution)),
+                                                     int(round(float(block[1]) / resolution)))
+    for r0, r1 in block_bounds(ny, by):
+        for c0, c1 in block_bounds(nx, bx):
+            _add_hfield(builder, h[r0:r1 + 1, c0:c1 + 1], floor, resolution,
+                        (float(origin_xy[0]) + c0 * resolution, float(origin_xy[1]) + r0 * resolution), terrain)
+    builder.add_ground_plane(height=floor - float(cfg.safety_plane_depth), cfg=terrain)  # robots leaving the field
+
+
+def _add_hfield(builder, h, floor: float, resolution: float, corner_xy, terrain) -> None:
+    """One heightfield shape whose vertex [0, 0] is at world xy ``corner_xy`` and whose prisms go down to ``floor``."""
+    ny, nx = h.shape
     lo, hi = float(h.min()), float(h.max())
     if hi - lo < 1e-6:  # a constant field normalises to zeros: give it an explicit range so it sits at its value
         hi = lo + 1.0
     # MuJoCo hfield vertices span [-hx, hx] x [-hy, hy] with ncol x nrow samples: sample spacing = 2 hx / (ncol - 1).
     hx, hy = (nx - 1) * resolution / 2.0, (ny - 1) * resolution / 2.0
     hf = newton.Heightfield(data=h, nrow=ny, ncol=nx, hx=hx, hy=hy, min_z=lo, max_z=hi)
-    centre = wp.vec3(float(origin_xy[0]) + hx, float(origin_xy[1]) + hy, 0.0)
-    builder.add_shape_heightfield(heightfield=hf, xform=wp.transform(centre, wp.quat_identity()), cfg=terrain)
-    builder.add_ground_plane(height=lo - float(cfg.safety_plane_depth), cfg=terrain)  # robots leaving the field
+    centre = wp.vec3(corner_xy[0] + hx, corner_xy[1] + hy, 0.0)
+    # MuJoCo's prisms reach size_base below the block's lowest point; Newton's default is 0.1 mm, which a foot pushed
+    # into a block whose lowest point is its top would go through. 1e-4 below the field's floor, as one field has.
+    base = (lo - floor) + 1e-4
+    builder.add_shape_heightfield(heightfield=hf, xform=wp.transform(centre, wp.quat_identity()), cfg=terrain,
+                                  custom_attributes={"mujoco:hfield_base": base})
 
 
 def build_model(cfg, num_worlds: int, device, heights=None, resolution: float = 0.05, origin_xy=(0.0, 0.0)):

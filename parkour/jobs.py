@@ -361,7 +361,12 @@ def train(cfg: DictConfig, run_dir: Path, init_checkpoint: str | None = None, ov
     if resume_from is not None:
         ckpt = read_checkpoint(resume_from)
         check_compatible(ckpt, resume_from, runner)
-        runner.alg.load(ckpt, None, strict=True)
+        # A shipped checkpoint (parkour.ship) drops the optimizer state to stay small: resuming from one continues
+        # the iteration count and curriculum with a fresh Adam (the adaptive learning rate re-settles in a few
+        # iterations) rather than refusing.
+        fresh_optimizer = "optimizer_state_dict" not in ckpt
+        load_cfg = {"actor": True, "critic": True, "optimizer": False, "iteration": True} if fresh_optimizer else None
+        runner.alg.load(ckpt, load_cfg, strict=True)
         runner.current_learning_iteration = int(ckpt["iter"])
         restored = ""
         if ckpt.get("env_state") is not None and hasattr(env, "load_curriculum_state"):
@@ -371,7 +376,8 @@ def train(cfg: DictConfig, run_dir: Path, init_checkpoint: str | None = None, ov
             except ValueError as e:
                 raise JobError(f"cannot resume {resume_from}: {one_line(e)}") from None
             restored = f", mean terrain level {env.terrain_levels.float().mean().item():.2f}"
-        print(f"[{cfg.job}] resuming {run_dir} from {resume_from.name} (iteration {ckpt['iter']}{restored})",
+        fresh = ", fresh optimizer: the checkpoint has no optimizer state" if fresh_optimizer else ""
+        print(f"[{cfg.job}] resuming {run_dir} from {resume_from.name} (iteration {ckpt['iter']}{restored}{fresh})",
               flush=True)
     elif init is not None:
         check_compatible(init, init_checkpoint, runner)

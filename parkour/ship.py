@@ -62,7 +62,9 @@ def card(cfg: dict, it: int, stats: dict, device_name: str, sections: list[str],
     out += ["", "Use: `python -m parkour.finetune checkpoint=<this dir>/model.pt morphology.xi=[...]`, "
             "`python -m codesign.run checkpoint=<this dir>/model.pt`, `python -m parkour.evaluate "
             "checkpoint=<this dir>/model.pt morphology.xi=[...]`. The optimizer state is not included: "
-            "this checkpoint warm-starts, it does not resume.", ""]
+            "to continue pre-training, copy it into a run dir as `model_<iteration>.pt`, with `overrides.json`, and run "
+            "`python -m parkour.pretrain resume=true hydra.run.dir=<run dir>` (iteration count and curriculum go on, Adam "
+            "starts fresh).", ""]
     return "\n".join(out + [s.strip() + "\n" for s in sections])
 
 

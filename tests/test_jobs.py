@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -250,6 +251,15 @@ def test_ship_strips_the_optimizer_and_the_shipped_policy_fine_tunes(pretrained,
     cfg = jobs.with_xi(api._job_cfg(api.load_config("finetune", SMOKE), "finetune"), [1.0, 1.0, 1.0, 1.0])
     res = jobs.train(cfg, tmp_path / "ft", str(out / "model.pt"), overrides=[])
     assert res["iterations"] == 2
+    # ... and pre-training goes on from it: in a run dir as model_1.pt, resume=true continues its iteration count
+    # (fresh optimizer: there is none to restore)
+    cont = tmp_path / "cont"
+    cont.mkdir()
+    shutil.copy(out / "model.pt", cont / "model_1.pt")
+    cfg = api._job_cfg(api.load_config("pretrain", [*SMOKE, "runner.max_iterations=3", "resume=true"]), "pretrain")
+    res = jobs.train(cfg, cont)
+    assert res["iterations"] == 3 and [p.name for p in jobs.list_checkpoints(cont)] == ["model_1.pt", "model_2.pt"]
+    assert "optimizer_state_dict" in torch.load(cont / "model_2.pt", weights_only=False)
     with pytest.raises(jobs.JobError, match="no model_"):
         ship.ship(tmp_path / "empty", tmp_path / "x", None, "cpu", [])
 

@@ -235,9 +235,11 @@ def test_graph_replay_matches_eager_stepping(fresh):
     assert torch.allclose(eager.joint_pos, fresh.joint_pos[rows], atol=1e-3)
 
 
-def test_heightfield_terrain_supports_robots_at_its_heights():
+@pytest.mark.parametrize("block", [None, [0.55, 0.5]])
+def test_heightfield_terrain_supports_robots_at_its_heights(block):
     """Shared static heightfield, heights[row=y, col=x] with heights[0, 0] at origin_xy: flat at 0, a 0.3 m platform
-    for x >= 0.5 on the +y side only, a 0.5 m pit for x < -1. Robots stand on each part at the terrain's height."""
+    for x >= 0.5 on the +y side only, a 0.5 m pit for x < -1. Robots stand on each part at the terrain's height,
+    also when the field is built as blocks (sim.hfield_block; 0.55 m: the last block column is narrower)."""
     res, x0, y0 = 0.05, -2.0, -1.0
     xs, ys = x0 + res * np.arange(81), y0 + res * np.arange(41)
     heights = np.zeros((41, 81))
@@ -248,8 +250,12 @@ def test_heightfield_terrain_supports_robots_at_its_heights():
     xi = np.ones((4, 4))
     h0 = morph.nominal_standing_height(xi[0])[0]
     spawn_pos = np.column_stack([xy, ground + h0 + 0.02])
-    sim = QuadrupedSim(xi, cfg=OmegaConf.load(CONF), device="cpu", heights=heights, resolution=res,
-                       origin_xy=(x0, y0), spawn_pos=spawn_pos)
+    cfg = OmegaConf.load(CONF)
+    cfg.hfield_block = block
+    sim = QuadrupedSim(xi, cfg=cfg, device="cpu", heights=heights, resolution=res, origin_xy=(x0, y0),
+                       spawn_pos=spawn_pos)
+    if block is not None:  # 80 x 40 cells in blocks of 11 x 10: 8 x 4 heightfields
+        assert int((sim.solver.mjw_model.geom_type.numpy() == 1).sum()) == 32  # mjGEOM_HFIELD
     hold(sim, 1.5)
     radius = morph.template().foot_radius
     assert np.allclose(sim.foot_pos[..., 2].numpy(), ground[:, None] + radius, atol=0.003)

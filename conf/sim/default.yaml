@@ -15,6 +15,9 @@ terrain_friction: 0.01
 contact_ke: 2500.0     # contact stiffness [N/m] -> MuJoCo solref time constant 2/kd = 0.02 s
 contact_kd: 100.0      # contact damping [N s/m] -> damping ratio kd/2*sqrt(1/ke) = 1
 rigid_gap: 0.01        # contact detection gap [m]; Newton's 0.1 m default overflows the contact buffer
+# Split the terrain heightfield into block heightfields of [bx, by] metres (same prisms). null: one field. A
+# diagnostic of the contact cost: on the CPU, 18 x 4 m blocks made the physics 43 % slower (docs/performance.md).
+hfield_block: null
 safety_plane_depth: 1.0  # ground plane this far below the heightfield's lowest point catches robots leaving it [m]
 spawn_clearance: 0.02  # initial base height above the nominal standing height when spawn_pos is not given [m]
 solver: newton         # MuJoCo constraint solver
