@@ -20,6 +20,7 @@ sim:
   contact_ke: 2500.0
   contact_kd: 100.0
   rigid_gap: 0.01
+  hfield_block: null
   safety_plane_depth: 1.0
   spawn_clearance: 0.02
   solver: newton
@@ -29,6 +30,7 @@ sim:
   ls_iterations: 10
   tolerance: 1.0e-08
   ccd_iterations: 35
+  solver_limit_warnings: true
   nconmax: 48
   njmax: 208
   graph: true
@@ -245,5 +247,5 @@ device: cuda:0
 seed: 1
 torch_threads: null
 cuda_tf32: true
-checkpoint: checkpoints/generalist/model.pt
+checkpoint: null
 resume: true
