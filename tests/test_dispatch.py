@@ -41,7 +41,9 @@ def bowl(xi):
 
 
 def slow_bowl(xi, trial_dir):
-    time.sleep(1.5)  # long enough that the two jobs of a batch must overlap if they run side by side
+    # long enough that the two jobs of a batch must overlap if they run side by side, even when one process starts
+    # seconds after the other (2 cores, both importing torch: a 1.5 s sleep once missed the overlap by 0.35 s)
+    time.sleep(4.0)
     return {"fitness": bowl(xi), "stderr": 0.05, "pid": os.getpid()}
 
 
