@@ -141,6 +141,8 @@ def add_terrain(builder: newton.ModelBuilder, cfg, heights, resolution: float, o
     field's do), but MuJoCo-Warp culls a (geom, heightfield) pair by the heightfield's own box before its GJK loop
     over prisms: against one field spanning the map every geom below the highest platform anywhere runs that loop;
     against blocks, a trunk or a swing foot above the local block is dropped in the broadphase or the pair filter.
+    Measured, the N x N broadphase over the blocks costs more than that saves (CPU: 43 % slower physics at 18 x 4 m
+    blocks, docs/performance.md); hence off by default.
     """
     terrain = newton.ModelBuilder.ShapeConfig(mu=float(cfg.terrain_friction), ke=float(cfg.contact_ke),
                                               kd=float(cfg.contact_kd), gap=float(cfg.rigid_gap))
