@@ -14,7 +14,6 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
-import numpy as np
 import torch
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
@@ -68,6 +67,12 @@ def timed_physics(env, timer: PhaseTimer):
 PARTS = ("trunk", "thigh", "calf", "foot")
 
 
+def _colliders(lay, part: str) -> list:
+    """World 0's colliding shapes of one part (Layout: trunk, then per leg thigh and calf boxes; the foot spheres)."""
+    return {"trunk": list(lay.body_colliders[:1]), "thigh": list(lay.body_colliders[1::2]),
+            "calf": list(lay.body_colliders[2::2]), "foot": list(lay.foot_collider)}[part]
+
+
 @contextmanager
 def contacts_off(parts):
     """Diagnostic, not a physics mode: models built inside the block have the collision shapes of ``parts`` (of
@@ -76,25 +81,16 @@ def contacts_off(parts):
     import newton
 
     from envs import sim as sim_module
+    from envs.sim_build import per_world_shapes
 
     bad = sorted(set(parts) - set(PARTS))
     if bad:
         raise SystemExit(f"--contacts-off: unknown part(s) {bad}; known: {list(PARTS)}")
     build = sim_module.build_model
 
-    def build_without(cfg, *args, **kwargs):
-        model, lay = build(cfg, *args, **kwargs)
-        body, kind = model.shape_body.numpy(), model.shape_type.numpy()
-        local = np.where(body >= 0, body % lay.bodies_per_world, -1)
-        off = np.zeros(len(body), bool)
-        if "trunk" in parts:
-            off |= local == lay.trunk
-        if "thigh" in parts:
-            off |= np.isin(local, lay.thigh)
-        if "calf" in parts:
-            off |= np.isin(local, lay.calf) & (kind == int(newton.GeoType.BOX))
-        if "foot" in parts:
-            off |= np.isin(local, lay.calf) & (kind == int(newton.GeoType.SPHERE))
+    def build_without(cfg, num_worlds, *args, **kwargs):
+        model, lay = build(cfg, num_worlds, *args, **kwargs)
+        off = per_world_shapes(lay, num_worlds, [s for p in parts for s in _colliders(lay, p)])
         flags = model.shape_flags.numpy()
         flags[off] &= ~int(newton.ShapeFlags.COLLIDE_SHAPES)
         model.shape_flags.assign(flags)

@@ -25,7 +25,8 @@ import newton
 from newton.sensors import SensorContact
 
 from envs import morphology as morph
-from envs.sim_build import MORPH_FLAGS, build_model, mujoco_per_world, write_morphology, base_quat_xyzw
+from envs.sim_build import (MORPH_FLAGS, base_quat_xyzw, build_model, mujoco_per_world, per_world_shapes,
+                             write_morphology)
 from envs.sim_kernels import pd_torque, read_state
 
 log = logging.getLogger(__name__)
@@ -113,10 +114,7 @@ class QuadrupedSim:
                 self._capture()
 
     def _per_world_shapes(self, local_shapes) -> list:
-        """Global shape indices [world][k] of world 0's shapes ``local_shapes`` (world-major order)."""
-        lay = self.layout
-        return (lay.shape_start + np.arange(self.num_envs)[:, None] * lay.shapes_per_world
-                + (np.asarray(local_shapes) - lay.shape_start)[None, :]).reshape(-1).tolist()
+        return per_world_shapes(self.layout, self.num_envs, local_shapes)
 
     # ------------------------------------------------------------------------------------------------------------
     def _alloc(self, n, tpl):

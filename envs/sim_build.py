@@ -125,6 +125,12 @@ def layout_of(model: newton.Model) -> Layout:
     )
 
 
+def per_world_shapes(lay: Layout, num_worlds: int, local_shapes) -> list:
+    """Global shape indices [world][k] of world 0's shapes ``local_shapes`` (world-major order)."""
+    return (lay.shape_start + np.arange(num_worlds)[:, None] * lay.shapes_per_world
+            + (np.asarray(local_shapes) - lay.shape_start)[None, :]).reshape(-1).tolist()
+
+
 def block_bounds(n: int, block: int) -> list[tuple[int, int]]:
     """Vertex ranges [a, b] (inclusive) that split n vertices into blocks of ``block`` cells; neighbours share their
     boundary vertex, so the blocks' prisms tile the field's cells exactly once."""

@@ -365,7 +365,7 @@ def train(cfg: DictConfig, run_dir: Path, init_checkpoint: str | None = None, ov
         # the iteration count and curriculum with a fresh Adam (the adaptive learning rate re-settles in a few
         # iterations) rather than refusing.
         fresh_optimizer = "optimizer_state_dict" not in ckpt
-        load_cfg = {"actor": True, "critic": True, "optimizer": False, "iteration": True} if fresh_optimizer else None
+        load_cfg = {**runner.alg.get_default_load_cfg(), "optimizer": False} if fresh_optimizer else None
         runner.alg.load(ckpt, load_cfg, strict=True)
         runner.current_learning_iteration = int(ckpt["iter"])
         restored = ""
