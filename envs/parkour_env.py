@@ -103,7 +103,14 @@ class ParkourEnv(VecEnv):
         # terrain and the per-env tile assignment
         self.terrain = T.generate(ec.terrain, tk.terrain)
         ter = self.terrain
-        self.sampler = T.HeightSampler(ter, self.device)
+        physics = str(ec.terrain.get("physics", "heightfield"))
+        if physics not in ("heightfield", "boxes"):
+            raise ValueError(f"env.terrain.physics={physics!r}: expected 'heightfield' or 'boxes'")
+        self.box_terrain = physics == "boxes"
+        # box terrain: every robot's own tile as boxes on a floor this far below the lowest top (terrain docstring)
+        self._box_floor = float(np.nanmin(ter.profile[..., 2])) - float(cfg.sim.safety_plane_depth)
+        self.sampler = (T.ProfileSampler(ter, n, self._box_floor, self.device) if self.box_terrain
+                        else T.HeightSampler(ter, self.device))
         self.scan_points = T.scan_grid(ec.scan, self.device)
         f32 = dict(dtype=torch.float32, device=self.device)
         self.tile_goals = torch.as_tensor(ter.goals, **f32)                   # (R, C, G, 2)
@@ -117,14 +124,17 @@ class ParkourEnv(VecEnv):
         self._arange = ids
         self.terrain_levels, self.terrain_cols = assign_tiles(n, ter.num_rows, ter.num_cols, ec.curriculum,
                                                               self._gen, self.device)
+        self.sampler.assign(torch.ones(n, dtype=torch.bool, device=self.device), self.terrain_levels,
+                            self.terrain_cols)
 
         # morphology and the simulation
         xi = initial_xi(cfg, n, self._rng)
         pose = morph.standing_pose(xi)  # computed once, then owned (and kept current) by the sim
         spawn = self._spawn_pos(torch.as_tensor(pose[0], **f32))
-        self.sim = QuadrupedSim(xi, cfg=cfg.sim, device=str(device), heights=ter.heights,
-                                resolution=ter.resolution, origin_xy=ter.origin_xy, spawn_pos=spawn.cpu().numpy(),
-                                stand_pose=pose, eta=OmegaConf.to_container(cfg.morphology.eta))
+        terrain = (dict(terrain_boxes=self._terrain_boxes(ids), plane_height=self._box_floor) if self.box_terrain
+                   else dict(heights=ter.heights, resolution=ter.resolution, origin_xy=ter.origin_xy))
+        self.sim = QuadrupedSim(xi, cfg=cfg.sim, device=str(device), spawn_pos=spawn.cpu().numpy(),
+                                stand_pose=pose, eta=OmegaConf.to_container(cfg.morphology.eta), **terrain)
         self.dt = self.step_dt = self.sim.policy_dt
         self.max_episode_length = int(math.ceil(float(ec.episode_length_s) / self.dt))
         self._episode_length = torch.zeros(n, dtype=torch.long, device=self.device)
@@ -209,6 +219,10 @@ class ParkourEnv(VecEnv):
         h = self.sim.stand_height if stand_height is None else stand_height
         z = self.sampler.heights(xy) + h + float(self._env.spawn.height_margin)
         return torch.cat([xy, z[:, None]], dim=-1)
+
+    def _terrain_boxes(self, ids):
+        """(centre, half extents) (k, S, 3) of the box terrain of envs ``ids``: their current tiles."""
+        return T.profile_boxes(self.sampler.profile[ids], self.sampler.y[ids], self._box_floor)
 
     def _uniform(self, lo_hi, *shape):
         lo, hi = float(lo_hi[0]), float(lo_hi[1])
@@ -348,6 +362,8 @@ class ParkourEnv(VecEnv):
     def _sim_reset(self, ids):
         k = len(ids)
         if k:
+            if self.box_terrain:  # the tile may have changed with the curriculum
+                self.sim.set_terrain_boxes(ids, *self._terrain_boxes(ids))
             self.sim.reset(ids, self.env_spawn[ids], self._spawn_yaw[ids], self.q0.expand(k, -1))
 
     # ----------------------------------------------------------------------------------------------------------------
@@ -501,6 +517,7 @@ class ParkourEnv(VecEnv):
         """Masked: new episode bookkeeping for the envs in mask (tile goals, spawn point, command, zeroed buffers).
         QuadrupedSim.reset of the same envs follows (it needs their indices)."""
         m1 = mask[:, None]
+        self.sampler.assign(mask, self.terrain_levels, self.terrain_cols)
         self.env_goals.copy_(torch.where(mask[:, None, None], self.tile_goals[self.terrain_levels,
                                                                              self.terrain_cols], self.env_goals))
         spawn = self._spawn_pos()

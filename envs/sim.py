@@ -1,7 +1,8 @@
 """QuadrupedSim: N quadrupeds with per-world leg morphology ξ in one Newton 1.8 simulation under SolverMuJoCo.
 
-One robot per world (separate MuJoCo-Warp worlds, identical topology, per-world parameters), one shared static terrain
-(ground plane or heightfield, world -1). The model is built once from the nominal template and each world's legs are
+One robot per world (separate MuJoCo-Warp worlds, identical topology, per-world parameters) on a static terrain: a
+shared ground plane or heightfield (world -1), or each world's own boxes (``terrain_boxes``: the box terrain of
+envs/terrain.py, moved per world by ``set_terrain_boxes``) over a shared plane. The model is built once from the nominal template and each world's legs are
 written into it (envs/sim_build.py); ``set_morphology`` rewrites them in place and lets the solver recompute its
 derived constants (``notify_model_changed`` runs MuJoCo-Warp's set_const_fixed / set_const_0 for inertial changes).
 
@@ -50,14 +51,18 @@ def mute_solver_limit_warnings(mjw_model) -> None:
 
 
 class QuadrupedSim:
-    """N separate worlds, one robot each (topology shared, per-world morphology), one shared static terrain."""
+    """N separate worlds, one robot each (topology shared, per-world morphology), on a shared terrain or each on boxes
+    of its own."""
 
     num_dof = 12
     BODY_CONTACT_NAMES = ("trunk",) + tuple(f"{leg}_{part}" for leg in morph.LEGS for part in ("thigh", "calf"))
 
     def __init__(self, xi, *, cfg, device: str = "cpu", heights=None, resolution: float = 0.05,
-                 origin_xy=(0.0, 0.0), spawn_pos=None, stand_pose=None, eta=None):
-        """stand_pose: (height (N,), pitch (N,)) of morphology.standing_pose(xi), if the caller already has it."""
+                 origin_xy=(0.0, 0.0), spawn_pos=None, stand_pose=None, eta=None, terrain_boxes=None,
+                 plane_height: float = 0.0):
+        """stand_pose: (height (N,), pitch (N,)) of morphology.standing_pose(xi), if the caller already has it.
+        terrain_boxes: (centre, half extents), each (N, S, 3): every world gets S static boxes of its own instead of
+        the shared ``heights`` (which must then be None), over a ground plane at ``plane_height``."""
         self.cfg = cfg if isinstance(cfg, DictConfig) else OmegaConf.create(dict(cfg))
         c = self.cfg
         xi = morph.validate_xi_batch(xi, morph.PHYSICAL_LIMITS)
@@ -71,10 +76,18 @@ class QuadrupedSim:
         tpl = morph.template()
 
         with wp.ScopedDevice(self.wp_device):
-            self.model, self.layout = build_model(c, n, self.wp_device, heights, resolution, origin_xy)
+            if terrain_boxes is not None and heights is not None:
+                raise ValueError("terrain_boxes replace the shared heightfield: pass heights=None")
+            n_boxes = 0 if terrain_boxes is None else int(np.shape(terrain_boxes[0])[1])
+            self.model, self.layout = build_model(c, n, self.wp_device, heights, resolution, origin_xy,
+                                                  terrain_boxes=n_boxes, plane_height=plane_height)
             lay = self.layout
             write_morphology(self.model, lay, xi, np.arange(n))
+            if n_boxes:
+                self._write_terrain_boxes(torch.arange(n), *terrain_boxes)
             self._trunk_mass = float(self.model.body_mass.numpy()[lay.trunk])
+            if not bool(c.get("native_ccd", True)):  # box-box contacts by MuJoCo's closed-form primitive
+                self.model.mujoco.flag_nativeccd.assign(np.zeros(1, dtype=bool))
             self.solver = newton.solvers.SolverMuJoCo(
                 self.model, solver=str(c.solver), integrator=str(c.integrator), cone=str(c.cone),
                 iterations=int(c.iterations), ls_iterations=int(c.ls_iterations), tolerance=float(c.tolerance),
@@ -276,6 +289,36 @@ class QuadrupedSim:
         self.stand_height[ids] = torch.as_tensor(height, dtype=torch.float32, device=self.device)
         self.stand_pitch[ids] = torch.as_tensor(pitch, dtype=torch.float32, device=self.device)
         self._set_pd_scale(xi, ids)
+
+    def _write_terrain_boxes(self, ids, centre, half) -> None:
+        """Newton's pose and size of the boxes of worlds ``ids`` (and its collision bounds, so the model stays
+        self-consistent); the solver picks them up at construction or on notify_model_changed."""
+        lay = self.layout
+        dev = wp.device_to_torch(self.model.device)
+        ids = torch.as_tensor(ids, device=dev, dtype=torch.long)
+        centre = torch.as_tensor(centre, dtype=torch.float32, device=dev)
+        half = torch.as_tensor(half, dtype=torch.float32, device=dev)
+        if not hasattr(self, "_terrain_shapes"):  # (N, S) global shape index of every world's boxes
+            self._terrain_shapes = torch.as_tensor(per_world_shapes(lay, self.num_envs, lay.terrain_boxes),
+                                                   device=dev).view(self.num_envs, -1)
+        idx = self._terrain_shapes[ids].reshape(-1)
+        tf = torch.zeros(len(idx), 7, device=dev)
+        tf[:, :3], tf[:, 6] = centre.reshape(-1, 3), 1.0
+        half = half.reshape(-1, 3)
+        wp.to_torch(self.model.shape_transform)[idx] = tf
+        wp.to_torch(self.model.shape_scale)[idx] = half
+        wp.to_torch(self.model.shape_collision_aabb_lower)[idx] = -half
+        wp.to_torch(self.model.shape_collision_aabb_upper)[idx] = half
+        wp.to_torch(self.model.shape_collision_radius)[idx] = half.norm(dim=-1)
+
+    def set_terrain_boxes(self, env_ids, centre, half) -> None:
+        """Move and resize the own terrain boxes of worlds ``env_ids`` (k,): centres and half extents (k, S, 3),
+        world frame, axis-aligned; then notify the solver. Meant for reset time (a world changing tiles)."""
+        if not len(self.layout.terrain_boxes):
+            raise ValueError("this simulation was built without terrain boxes (QuadrupedSim(terrain_boxes=...))")
+        self._write_terrain_boxes(env_ids, centre, half)
+        with wp.ScopedDevice(self.wp_device):
+            self.solver.notify_model_changed(newton.ModelFlags.SHAPE_PROPERTIES)
 
     def _per_env(self, value, n: int, width: int) -> torch.Tensor:
         """``value`` as an (n, width) float tensor: one number for all, one per env, or (n, width)."""

@@ -47,6 +47,7 @@ class Layout:
     foot_collider: np.ndarray  # (4,) the colliding foot sphere per leg (contact sensor)
     body_colliders: np.ndarray  # (9,) colliding boxes: trunk, then per leg thigh, calf (collision-penalty sensor)
     robot_shapes: np.ndarray  # all shapes of the robot (friction randomisation)
+    terrain_boxes: np.ndarray  # (S,) the world's own static terrain boxes (box terrain; empty otherwise)
 
 
 def quadruped_builder(cfg) -> newton.ModelBuilder:
@@ -122,6 +123,7 @@ def layout_of(model: newton.Model) -> Layout:
         foot_collider=np.array([collider(c, newton.GeoType.SPHERE) for c in calf]),
         body_colliders=np.array(boxes),
         robot_shapes=np.array([int(s) for s in w0 if sb[s] >= 0]),
+        terrain_boxes=np.array([int(s) for s in w0 if sb[s] < 0], dtype=np.int64),
     )
 
 
@@ -139,8 +141,23 @@ def block_bounds(n: int, block: int) -> list[tuple[int, int]]:
     return [(a, min(a + block, n - 1)) for a in starts]
 
 
-def add_terrain(builder: newton.ModelBuilder, cfg, heights, resolution: float, origin_xy) -> None:
-    """Shared static terrain (world -1): a ground plane, or the heightfield (as blocks) + a safety plane below it.
+def terrain_shape_cfg(cfg) -> newton.ModelBuilder.ShapeConfig:
+    return newton.ModelBuilder.ShapeConfig(mu=float(cfg.terrain_friction), ke=float(cfg.contact_ke),
+                                           kd=float(cfg.contact_kd), gap=float(cfg.rigid_gap))
+
+
+def add_box_slots(builder: newton.ModelBuilder, cfg, count: int) -> None:
+    """``count`` static boxes of the world being built (box terrain): QuadrupedSim.set_terrain_boxes places them.
+    They start as small cubes far below everything."""
+    for _ in range(int(count)):
+        builder.add_shape_box(body=-1, xform=wp.transform(wp.vec3(0.0, 0.0, -100.0), wp.quat_identity()),
+                              hx=0.05, hy=0.05, hz=0.05, cfg=terrain_shape_cfg(cfg))
+
+
+def add_terrain(builder: newton.ModelBuilder, cfg, heights, resolution: float, origin_xy,
+                plane_height: float = 0.0) -> None:
+    """Shared static terrain (world -1): a ground plane (at ``plane_height``), or the heightfield (as blocks) + a
+    safety plane below it.
 
     ``cfg.hfield_block`` = [bx, by] metres splits the field into block heightfields of that size. The geometry is the
     same (each block keeps its boundary vertices, and its prisms reach down to the whole field's floor as the single
@@ -150,10 +167,9 @@ def add_terrain(builder: newton.ModelBuilder, cfg, heights, resolution: float, o
     Measured, the N x N broadphase over the blocks costs more than that saves (CPU: 43 % slower physics at 18 x 4 m
     blocks, docs/performance.md); hence off by default.
     """
-    terrain = newton.ModelBuilder.ShapeConfig(mu=float(cfg.terrain_friction), ke=float(cfg.contact_ke),
-                                              kd=float(cfg.contact_kd), gap=float(cfg.rigid_gap))
-    if heights is None:
-        builder.add_ground_plane(cfg=terrain)
+    terrain = terrain_shape_cfg(cfg)
+    if heights is None:  # flat ground, or the plane under each world's own terrain boxes
+        builder.add_ground_plane(height=float(plane_height), cfg=terrain)
         return
     h = np.asarray(heights, dtype=np.float32)
     ny, nx = h.shape
@@ -185,13 +201,16 @@ def _add_hfield(builder, h, floor: float, resolution: float, corner_xy, terrain)
                                   custom_attributes={"mujoco:hfield_base": base})
 
 
-def build_model(cfg, num_worlds: int, device, heights=None, resolution: float = 0.05, origin_xy=(0.0, 0.0)):
+def build_model(cfg, num_worlds: int, device, heights=None, resolution: float = 0.05, origin_xy=(0.0, 0.0),
+                terrain_boxes: int = 0, plane_height: float = 0.0):
+    """One robot per world (+ ``terrain_boxes`` static boxes of its own), then the shared terrain."""
     robot = quadruped_builder(cfg)
+    add_box_slots(robot, cfg, terrain_boxes)
     scene = newton.ModelBuilder()
     newton.solvers.SolverMuJoCo.register_custom_attributes(scene)
     scene.rigid_gap = float(cfg.rigid_gap)
     scene.replicate(robot, num_worlds)
-    add_terrain(scene, cfg, heights, resolution, origin_xy)
+    add_terrain(scene, cfg, heights, resolution, origin_xy, plane_height)
     model = scene.finalize(device=device)
     return model, layout_of(model)
 

@@ -1,4 +1,4 @@
-"""Parkour terrain: one shared heightfield of difficulty rows x type columns (Extreme Parkour layout).
+"""Parkour terrain: a grid of difficulty rows x type columns (Extreme Parkour layout), as a heightfield or boxes.
 
 Tile (level i, column j) covers world x in [i*L, (i+1)*L), y in [j*W, (j+1)*W) (L = tile_length along the running
 direction +x, W = tile_width); a flat border surrounds the grid.  Heights are metres, indexed [row=y, col=x];
@@ -11,6 +11,14 @@ Metadata per obstacle: its value (gap width, platform height, hurdle height, ste
 can report the farthest gap / highest platform the robot got past.  Both are the geometry as built on the grid, not the
 nominal draw: an obstacle's length (gap width, box length, hurdle thickness) is snapped to whole cells, and its edges
 are where the heightfield puts them (below).
+
+Box terrain (``physics: boxes``): every obstacle spans its tile's width, so a tile's noise-free height is a function
+of x alone, piecewise constant: a few segments [x0, x1) at height `top`, with their boundaries at the same ramp
+midpoints as the heightfield's edges. The physics can then give each robot its own tile as a handful of boxes (one per
+segment, from a floor below the map up to `top`; the first and last segment, and the width, extended by `box_apron`)
+instead of the one heightfield of the whole map: closed-form contacts against a few boxes instead of a GJK loop over
+heightfield prisms (docs/performance.md). The roughness noise has no place in boxes, so that mode has none; its
+edges are the segment boundaries where the height jumps by more than `edge_threshold`.
 
 Edges (clearance reward, paper: "M returns 1 if p_i is within 5 cm of an edge"): the heightfield is linear between
 vertices, so a jump > `edge_threshold` between neighbouring vertices of the noise-free field is a ramp over that one
@@ -53,6 +61,10 @@ class Terrain:
     obstacle_x: np.ndarray       # (R, C, n_obs, 2) world x [x0, x1): the built edges of a gap / platform / hurdle
                                  # (ramp midpoints); a step's riser edge and its slot end; a flat slot's centre twice
     obstacle_depth: np.ndarray   # (R, C, n_obs) pit depth for gaps (0 otherwise)
+    # box terrain (env.terrain.physics = boxes, module docstring): each tile's noise-free height along x as segments
+    profile: np.ndarray          # (R, C, S, 3) [x0, x1, top] per segment, runs of equal height, NaN-padded to S
+    profile_edge: np.ndarray     # (R, C, S - 1) bool: the boundary between segments k and k + 1 is an edge
+    profile_y: np.ndarray        # (R, C, 2) y extent [y0, y1] of the tile's boxes
 
     @property
     def num_goals(self) -> int:
@@ -215,11 +227,53 @@ def generate(env_terrain_cfg, task_cfg, seed: int | None = None) -> Terrain:
             sl = (slice(r0, r0 + tw + 1), slice(c0, c0 + tl + 1))
             noise[sl] = np.round(rng.uniform(-amp, amp, size=base[sl].shape) / vres) * vres
     heights = (base + noise).astype(np.float32)
-    ramp_x, ramp_y = edge_ramps(base, float(tc["edge_threshold"]))     # noise-free: roughness makes no edges
+    threshold = float(tc["edge_threshold"])
+    ramp_x, ramp_y = edge_ramps(base, threshold)                      # noise-free: roughness makes no edges
+    apron = tc.get("box_apron", (10.0, 3.0))
+    profile, profile_y = tile_profiles(base, R, C, bc, tl, tw, origin[0], res, L, W, apron)
     return Terrain(heights=heights, ramp_x=ramp_x, ramp_y=ramp_y, edge_width=float(tc["edge_width"]),
                    origin_xy=origin, resolution=res, num_rows=R, num_cols=C,
                    tile_length=L, tile_width=W, tile_type=tile_type, difficulty=difficulty, goals=goals,
-                   spawn_xy=spawn, obstacle_value=value, obstacle_x=ox, obstacle_depth=depth_out)
+                   spawn_xy=spawn, obstacle_value=value, obstacle_x=ox, obstacle_depth=depth_out,
+                   profile=profile, profile_edge=np.abs(np.diff(profile[..., 2], axis=-1)) > threshold,
+                   profile_y=profile_y)
+
+
+def tile_profiles(base, R, C, bc, tl, tw, origin_x, res, L, W, apron):
+    """(profile (R, C, S, 3), profile_y (R, C, 2)) of the noise-free field ``base`` (module docstring). A run of
+    equal vertices [ca, cb) spans x from the ramp midpoint before ca to the one before cb, as the heightfield's edges;
+    the first and last run of a tile reach ``apron[0]`` beyond it, and its boxes ``apron[1]`` beyond its sides."""
+    ax, ay = float(apron[0]), float(apron[1])
+    runs = {}
+    for i in range(R):
+        for j in range(C):
+            row = base[bc + j * tw, bc + i * tl: bc + (i + 1) * tl]          # the tile's vertices along x
+            starts = np.r_[0, np.flatnonzero(np.diff(row) != 0) + 1]
+            ends = np.r_[starts[1:], tl]
+            x0 = origin_x + (bc + i * tl + starts - 0.5) * res
+            x1 = origin_x + (bc + i * tl + ends - 0.5) * res
+            x0[0], x1[-1] = i * L - ax, (i + 1) * L + ax
+            runs[i, j] = np.stack([x0, x1, row[starts]], -1)
+    S = max(len(r) for r in runs.values())
+    profile = np.full((R, C, S, 3), np.nan)
+    profile_y = np.zeros((R, C, 2))
+    for (i, j), r in runs.items():
+        profile[i, j, :len(r)] = r
+        profile_y[i, j] = (j * W - ay, (j + 1) * W + ay)
+    return profile, profile_y
+
+
+def profile_boxes(profile: torch.Tensor, y_range: torch.Tensor, floor: float, hidden_below: float = 10.0):
+    """Boxes of profiles (k, S, 3) over y ranges (k, 2), standing on ``floor``: (centre (k, S, 3), half extents
+    (k, S, 3)). Padding segments (NaN) become small boxes ``hidden_below`` metres under the floor, out of reach."""
+    x0, x1, top = profile.unbind(-1)
+    pad = torch.isnan(top)
+    y0, y1 = y_range[:, None, 0].expand_as(x0), y_range[:, None, 1].expand_as(x0)
+    centre = torch.stack([(x0 + x1) / 2, (y0 + y1) / 2, (top + floor) / 2], -1)
+    half = torch.stack([(x1 - x0) / 2, (y1 - y0) / 2, (top - floor) / 2], -1)
+    centre = torch.where(pad[..., None], centre.new_tensor([0.0, 0.0, floor - hidden_below]), centre)
+    half = torch.where(pad[..., None], half.new_tensor([0.05, 0.05, 0.05]), half)
+    return centre, half
 
 
 def edge_ramps(h: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
@@ -238,7 +292,13 @@ def scan_grid(scan_cfg, device) -> torch.Tensor:
     return torch.stack([gx.reshape(-1), gy.reshape(-1)], dim=-1)
 
 
-class HeightSampler:
+class _Sampler:
+    def scan(self, base_pos: torch.Tensor, yaw: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+        """Heights at the yaw-rotated scan points around each base: (N, P) world heights."""
+        return self.heights(scan_xy(base_pos, yaw, points))
+
+
+class HeightSampler(_Sampler):
     """Bilinear lookup of the shared heightfield on the device (the same array the physics uses)."""
 
     def __init__(self, terrain: Terrain, device):
@@ -262,8 +322,9 @@ class HeightSampler:
         v = ((xy[..., 1] - self.y0) / self.res).nan_to_num(0.0).clamp(0, self.ny - 1.001)
         return u, v
 
-    def heights(self, xy: torch.Tensor) -> torch.Tensor:
-        """xy (..., 2) world -> (...) terrain height, bilinear between vertices, clamped at the border."""
+    def heights(self, xy: torch.Tensor, worlds=None) -> torch.Tensor:
+        """xy (..., 2) world -> (...) terrain height, bilinear between vertices, clamped at the border (the field is
+        every robot's: ``worlds`` is accepted for ProfileSampler's interface and ignored)."""
         u, v = self._frac_index(xy)
         c0, r0 = u.floor().long(), v.floor().long()
         fu, fv = u - c0, v - r0
@@ -287,13 +348,67 @@ class HeightSampler:
         near = ((along[..., None] - (cell + 0.5)).abs() <= self.edge_k) & (cell >= 0) & (cell < ramps.shape[1])
         return (near & ramps[line[..., None], cell.clamp(0, ramps.shape[1] - 1)]).any(-1)
 
-    def scan(self, base_pos: torch.Tensor, yaw: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
-        """Heights at the yaw-rotated scan points around each base: (N, P) world heights."""
-        c, s = torch.cos(yaw)[:, None], torch.sin(yaw)[:, None]
-        px, py = points[None, :, 0], points[None, :, 1]
-        wx = base_pos[:, None, 0] + c * px - s * py
-        wy = base_pos[:, None, 1] + s * px + c * py
-        return self.heights(torch.stack([wx, wy], dim=-1))
+    def assign(self, mask: torch.Tensor, levels: torch.Tensor, cols: torch.Tensor) -> None:
+        """The shared field is every robot's terrain: nothing to do when robots change tiles (ProfileSampler)."""
+
+
+def scan_xy(base_pos: torch.Tensor, yaw: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+    """World xy (N, P, 2) of the scan points (P, 2), yaw-rotated around each base (N, 3)."""
+    c, s = torch.cos(yaw)[:, None], torch.sin(yaw)[:, None]
+    px, py = points[None, :, 0], points[None, :, 1]
+    wx = base_pos[:, None, 0] + c * px - s * py
+    wy = base_pos[:, None, 1] + s * px + c * py
+    return torch.stack([wx, wy], dim=-1)
+
+
+class ProfileSampler(_Sampler):
+    """The box terrain (module docstring) as each robot's physics has it: robot w stands on its own tile's profile
+    (``assign``), ``floor`` outside the tile's boxes. Every query's leading dimension is the robot (N, ...)."""
+
+    def __init__(self, terrain: Terrain, num_worlds: int, floor: float, device):
+        self.device = torch.device(device)
+        f32 = dict(dtype=torch.float32, device=self.device)
+        self.tile_profile = torch.as_tensor(terrain.profile, **f32)                  # (R, C, S, 3)
+        self.tile_edge = torch.as_tensor(terrain.profile_edge, device=self.device)    # (R, C, S - 1)
+        self.tile_y = torch.as_tensor(terrain.profile_y, **f32)                       # (R, C, 2)
+        S = self.tile_profile.shape[2]
+        self.profile = torch.full((num_worlds, S, 3), float("nan"), **f32)           # robot w's tile, updated in place
+        self.edge = torch.zeros(num_worlds, S - 1, dtype=torch.bool, device=self.device)
+        self.y = torch.zeros(num_worlds, 2, **f32)
+        self.floor = float(floor)
+        self.edge_width = float(terrain.edge_width)
+
+    def assign(self, mask: torch.Tensor, levels: torch.Tensor, cols: torch.Tensor) -> None:
+        """Robots in ``mask`` (N,) now stand on tile (levels, cols) (N,); in place, so captured graphs may call it."""
+        m = mask[:, None]
+        self.profile.copy_(torch.where(m[..., None], self.tile_profile[levels, cols], self.profile))
+        self.edge.copy_(torch.where(m, self.tile_edge[levels, cols], self.edge))
+        self.y.copy_(torch.where(m, self.tile_y[levels, cols], self.y))
+
+    def _flat(self, xy: torch.Tensor, worlds):
+        n = xy.shape[0]
+        sel = slice(None) if worlds is None else torch.as_tensor(worlds, device=self.device).reshape(-1)
+        yr = self.y[sel]
+        x, y = xy[..., 0].reshape(n, -1, 1), xy[..., 1].reshape(n, -1)             # (N, M, 1), (N, M)
+        inside = (y >= yr[:, :1]) & (y < yr[:, 1:])
+        return x, inside, sel
+
+    def heights(self, xy: torch.Tensor, worlds=None) -> torch.Tensor:
+        """xy (N, ..., 2) world -> (N, ...) height of robot n's terrain under each point; with ``worlds`` (k,), xy is
+        (k, ..., 2) for those robots."""
+        x, inside, sel = self._flat(xy, worlds)
+        x0, x1, top = (v[:, None, :] for v in self.profile[sel].unbind(-1))          # (N, 1, S)
+        on = (x >= x0) & (x < x1)                                                      # NaN padding: False
+        h = torch.where(on, top, torch.zeros_like(top)).sum(-1)
+        h = torch.where(inside & on.any(-1), h, torch.full_like(h, self.floor))
+        return h.reshape(xy.shape[:-1])
+
+    def on_edge(self, xy: torch.Tensor) -> torch.Tensor:
+        """xy (N, ..., 2) -> bool (N, ...): within edge_width (along x) of one of robot n's edges."""
+        x, inside, sel = self._flat(xy, None)
+        boundary = self.profile[:, None, :-1, 1]                                      # (N, 1, S - 1): x1 of k
+        near = ((x - boundary).abs() <= self.edge_width) & self.edge[:, None, :]
+        return (near.any(-1) & inside).reshape(xy.shape[:-1])
 
 
 def update_levels(levels: torch.Tensor, distance: torch.Tensor, v_cmd: torch.Tensor, episode_s: float,

@@ -103,7 +103,7 @@ def test_waypoint_reached_advances_goal(env):
     env.reset()
     g0 = env.env_goals[1, 0]
     ids = torch.tensor([1])
-    z = env.sampler.heights(g0[None]) + env.sim.stand_height[1] + 0.02
+    z = env.sampler.heights(g0[None], worlds=ids) + env.sim.stand_height[1] + 0.02
     env.sim.reset(ids, torch.cat([g0, z])[None], torch.zeros(1), env.q0[None])  # stand on the first waypoint
     env.step(torch.zeros(N, 12))
     assert env.goal_idx[1] == 1 and env.goal_idx[2] == 0
@@ -175,7 +175,7 @@ def test_last_waypoint_is_a_time_out_and_promotes(env):
     env.reset_eval_stats()
     G = env.num_goals
     last = env.env_goals[1, G - 1]
-    z = env.sampler.heights(last[None]) + env.sim.stand_height[1] + 0.02
+    z = env.sampler.heights(last[None], worlds=[1]) + env.sim.stand_height[1] + 0.02
     env.sim.reset(torch.tensor([1]), torch.cat([last, z])[None], torch.zeros(1), env.q0[None])
     env.goal_idx[1] = G - 1
     _, _, dones, extras = env.step(torch.zeros(N, 12))
@@ -241,3 +241,31 @@ def test_diverged_world_is_quarantined_and_reset(env):
     assert extras["log"]["diverged"] * extras["log"]["episodes_done"] >= 2    # both counted in the log
     obs, rew, dones, _ = env.step(torch.zeros(N, 12))
     assert torch.isfinite(rew).all() and not dones[1]
+
+
+def test_box_terrain_follows_the_curriculum(env):
+    """Default physics is the box terrain: a robot moved to another tile gets that tile's boxes in the solver (and its
+    height scan reads them), the other robots keep theirs."""
+    from envs import terrain as T
+
+    assert env.box_terrain
+    lay = env.sim.layout
+    local = lay.terrain_boxes - lay.shape_start
+
+    def solver_boxes():
+        return env.sim.mujoco_arrays()["geom_pos"][:, local]
+
+    before = solver_boxes()
+    env.terrain_levels[1] = (env.terrain_levels[1] + 1) % env.terrain.num_rows
+    mask = torch.zeros(N, dtype=torch.bool)
+    mask[1] = True
+    env._reset_mask(mask)
+    lv, col = int(env.terrain_levels[1]), int(env.terrain_cols[1])
+    want, _ = T.profile_boxes(torch.as_tensor(env.terrain.profile[lv, col], dtype=torch.float32)[None],
+                              torch.as_tensor(env.terrain.profile_y[lv, col], dtype=torch.float32)[None],
+                              env._box_floor)
+    after = solver_boxes()
+    np.testing.assert_allclose(after[1], want[0].numpy(), atol=1e-5)
+    np.testing.assert_allclose(np.delete(after, 1, 0), np.delete(before, 1, 0))
+    assert torch.allclose(env.sampler.profile[1], torch.as_tensor(env.terrain.profile[lv, col], dtype=torch.float32),
+                          equal_nan=True)

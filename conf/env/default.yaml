@@ -27,6 +27,11 @@ terrain:
   edge_threshold: 0.1           # a height jump > 0.1 m between neighbouring vertices (noise-free) is an edge
   edge_width: 0.05              # clearance: a foot within 5 cm (along x / y) of an edge's ramp midpoint is on it
   seed: 0
+  # What the physics collides with. heightfield: the whole map as one shared MuJoCo heightfield, roughness included.
+  # boxes: every robot its own tile as boxes, one per flat segment of the tile's noise-free profile (gaps, platforms,
+  # hurdles and steps span the tile's width), the roughness left out (envs/terrain.py, docs/performance.md).
+  physics: boxes
+  box_apron: [10.0, 3.0]        # boxes: the tile's first / last segment [m along x] and its sides [m along y] reach this far out
 scan:                           # EP measured points, relative to the base, yaw-rotated
   x: [-0.45, 1.2, 12]
   y: [-0.75, 0.75, 11]

@@ -28,6 +28,9 @@ ls_iterations: 10      # line-search iterations
 # Early exit of the solver iterations: a world stops when its cost improves by less than this (relative). On the GPU
 # the captured loop runs while any world is still improving, so with thousands of worlds it mostly runs `iterations`.
 tolerance: 1.0e-8      # MuJoCo's default
+# Box-box contacts (box terrain: trunk, thigh and calf boxes on the terrain boxes) by MuJoCo's closed-form box-box
+# collider (false) instead of GJK/EPA (true, MuJoCo's default). H200, 6144 robots: physics 1.19 M -> 1.51 M env-steps/s.
+native_ccd: false
 ccd_iterations: 35     # GJK/EPA iterations of the convex (box/sphere vs heightfield prism) collision; MuJoCo's default
 # MuJoCo-Warp prints "iterations limit reached" from its kernels whenever a world uses the whole budget. Set false
 # with a small budget (e.g. iterations=1 ls_iterations=5): the prints, not the solver, then dominate the GPU step.
