@@ -63,6 +63,10 @@ env:
     edge_threshold: 0.1
     edge_width: 0.05
     seed: 0
+    physics: boxes
+    box_apron:
+    - 10.0
+    - 3.0
   scan:
     x:
     - -0.45
