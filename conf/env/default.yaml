@@ -23,7 +23,7 @@ terrain:
   spawn_x: 1.0                  # spawn this far into the tile [m]
   num_obstacles: 6              # per tile -> 8 waypoints (start, 6 obstacles, end)
   lateral_offset: 0.4           # waypoint y offset ~ U(-0.4, 0.4) [m] (EP gap offsets)
-  roughness: [0.01, 0.02]       # per-tile uniform noise amplitude [m] ("light": EP uses [0.02, 0.06])
+  roughness: [0.01, 0.02]       # per-tile uniform noise amplitude [m] ("light": EP uses [0.02, 0.06]); heightfield physics only
   edge_threshold: 0.1           # a height jump > 0.1 m between neighbouring vertices (noise-free) is an edge
   edge_width: 0.05              # clearance: a foot within 5 cm (along x / y) of an edge's ramp midpoint is on it
   seed: 0
