@@ -27,7 +27,7 @@ from newton.sensors import SensorContact
 
 from envs import morphology as morph
 from envs.sim_build import (MORPH_FLAGS, base_quat_xyzw, build_model, mujoco_per_world, per_world_shapes,
-                             write_morphology)
+                             write_box_shapes, write_morphology)
 from envs.sim_kernels import pd_torque, read_state
 
 log = logging.getLogger(__name__)
@@ -291,25 +291,17 @@ class QuadrupedSim:
         self._set_pd_scale(xi, ids)
 
     def _write_terrain_boxes(self, ids, centre, half) -> None:
-        """Newton's pose and size of the boxes of worlds ``ids`` (and its collision bounds, so the model stays
-        self-consistent); the solver picks them up at construction or on notify_model_changed."""
-        lay = self.layout
-        dev = wp.device_to_torch(self.model.device)
-        ids = torch.as_tensor(ids, device=dev, dtype=torch.long)
-        centre = torch.as_tensor(centre, dtype=torch.float32, device=dev)
-        half = torch.as_tensor(half, dtype=torch.float32, device=dev)
+        """Newton's pose and size of the boxes of worlds ``ids``; the solver picks them up at construction or on
+        notify_model_changed."""
         if not hasattr(self, "_terrain_shapes"):  # (N, S) global shape index of every world's boxes
-            self._terrain_shapes = torch.as_tensor(per_world_shapes(lay, self.num_envs, lay.terrain_boxes),
-                                                   device=dev).view(self.num_envs, -1)
-        idx = self._terrain_shapes[ids].reshape(-1)
-        tf = torch.zeros(len(idx), 7, device=dev)
-        tf[:, :3], tf[:, 6] = centre.reshape(-1, 3), 1.0
-        half = half.reshape(-1, 3)
-        wp.to_torch(self.model.shape_transform)[idx] = tf
-        wp.to_torch(self.model.shape_scale)[idx] = half
-        wp.to_torch(self.model.shape_collision_aabb_lower)[idx] = -half
-        wp.to_torch(self.model.shape_collision_aabb_upper)[idx] = half
-        wp.to_torch(self.model.shape_collision_radius)[idx] = half.norm(dim=-1)
+            self._terrain_shapes = torch.as_tensor(
+                per_world_shapes(self.layout, self.num_envs, self.layout.terrain_boxes),
+                device=self.device).view(self.num_envs, -1)
+        idx = self._terrain_shapes[torch.as_tensor(ids, device=self.device, dtype=torch.long)].reshape(-1)
+        tf = torch.zeros(len(idx), 7, device=self.device)
+        tf[:, :3] = torch.as_tensor(centre, dtype=torch.float32, device=self.device).reshape(-1, 3)
+        tf[:, 6] = 1.0
+        write_box_shapes(self.model, idx, tf, half)
 
     def set_terrain_boxes(self, env_ids, centre, half) -> None:
         """Move and resize the own terrain boxes of worlds ``env_ids`` (k,): centres and half extents (k, S, 3),

@@ -291,17 +291,30 @@ def write_morphology(model: newton.Model, lay: Layout, xi: np.ndarray, worlds: n
                 tf = np.zeros((len(worlds), 7))
                 tf[:, 2], tf[:, 6] = -length[:, leg] / 2.0, 1.0
                 half = np.stack([np.full(len(worlds), width / 2.0)] * 2 + [length[:, leg] / 2.0], -1)
-                put(model.shape_transform, idx, tf)
-                put(model.shape_scale, idx, half)
-                put(model.shape_collision_aabb_lower, idx, -half)
-                put(model.shape_collision_aabb_upper, idx, half)
-                put(model.shape_collision_radius, idx, np.linalg.norm(half, axis=-1))
+                write_box_shapes(model, idx, tf, half)
     for leg, ids in enumerate(lay.foot_spheres):
         for s in ids:
             idx = sw[:, 0] + (s - lay.shape_start)
             tf = np.zeros((len(worlds), 7))
             tf[:, 2], tf[:, 6] = v["foot_z"][:, leg], 1.0
             put(model.shape_transform, idx, tf)
+
+
+def write_box_shapes(model: newton.Model, shapes, xform, half) -> None:
+    """Pose (k, 7: position, quaternion xyzw) and half extents (k, 3) of the box shapes ``shapes`` (k,) of the
+    finalized model, with the collision bounds that follow from them (device scatter; numpy or torch in).
+    The caller notifies the solver (SHAPE_PROPERTIES)."""
+    import torch
+
+    dev = wp.device_to_torch(model.device)
+    idx = torch.as_tensor(shapes, device=dev).reshape(-1)
+    xform = torch.as_tensor(xform, dtype=torch.float32, device=dev).reshape(-1, 7)
+    half = torch.as_tensor(half, dtype=torch.float32, device=dev).reshape(-1, 3)
+    wp.to_torch(model.shape_transform)[idx] = xform
+    wp.to_torch(model.shape_scale)[idx] = half
+    wp.to_torch(model.shape_collision_aabb_lower)[idx] = -half
+    wp.to_torch(model.shape_collision_aabb_upper)[idx] = half
+    wp.to_torch(model.shape_collision_radius)[idx] = half.norm(dim=-1)
 
 
 def mujoco_per_world(solver, lay: Layout, n: int) -> dict:
@@ -335,5 +348,5 @@ def base_quat_xyzw(yaw, pitch):
     return lib.stack([-sz * sy, cz * sy, sz * cy, cz * cy], -1)
 
 
-__all__ = ["Layout", "MORPH_FLAGS", "build_model", "leg_inertials", "mujoco_per_world", "write_morphology",
-           "base_quat_xyzw"]
+__all__ = ["Layout", "MORPH_FLAGS", "build_model", "leg_inertials", "mujoco_per_world", "write_box_shapes",
+           "write_morphology", "base_quat_xyzw"]

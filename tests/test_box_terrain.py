@@ -18,6 +18,7 @@ from envs import morphology as morph
 from envs import terrain as T
 from envs.sim import QuadrupedSim
 from envs.stand import CONF
+from tests.test_sim import hold
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -104,14 +105,9 @@ def boxes_sim(tops):
                         spawn_pos=spawn), prof
 
 
-def hold(sim, seconds=1.0):
-    for _ in range(round(seconds / sim.policy_dt)):
-        sim.step(sim.default_joint_pos.expand(sim.num_envs, -1).clone())
-
-
 def test_each_world_stands_on_its_own_boxes_and_they_move_with_its_tile():
     sim, prof = boxes_sim([0.3, 0.0])
-    hold(sim)
+    hold(sim, 1.0)
     z = sim.base_pos[:, 2].clone()
     assert z[0] - z[1] == pytest.approx(0.3, abs=0.01)                          # same xy, different terrain
     assert (sim.foot_contact_force[:, :, 2].sum(-1) > 50).all()                  # both carried by their boxes
@@ -122,7 +118,7 @@ def test_each_world_stands_on_its_own_boxes_and_they_move_with_its_tile():
     assert geom[0, 2] == pytest.approx(-0.5, abs=1e-6)                           # centre of a 0 .. -1 m box
     sim.reset(torch.arange(2), torch.tensor([[0.0, 0.0, float(z[1]) + 0.02]] * 2), torch.zeros(2),
               sim.default_joint_pos.expand(2, -1))
-    hold(sim)
+    hold(sim, 1.0)
     assert sim.base_pos[0, 2] == pytest.approx(float(sim.base_pos[1, 2]), abs=0.01)
 
 
