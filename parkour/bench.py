@@ -50,8 +50,10 @@ def bench_ppo(env, cfg, iterations: int, profile_top: int = 0) -> dict:
     obs = env.get_observations().to(runner.device)
     alg.train_mode()
     with timed_physics(env, timer):
-        for it in range(iterations + 1):  # iteration 0 warms up (allocations, graph capture, cuDNN autotune)
-            if it == 1:
+        # Two warm-up iterations: allocations, cuDNN autotune and the env's graph captures; the graphed PPO update
+        # (cuda_graph_update) runs its first update eagerly and captures its step in the second.
+        for it in range(iterations + 2):
+            if it == 2:
                 timer.total.clear()
                 t0 = time.perf_counter()
             obs = ppo_iteration(alg, env, obs, steps, timer)

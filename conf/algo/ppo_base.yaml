@@ -18,6 +18,9 @@ num_learning_epochs: 5
 num_mini_batches: 4
 max_grad_norm: 1.0
 optimizer: adam
+# On CUDA: the update's mini-batch step as one CUDA graph (parkour/algorithms/graphed_update.py), the same step as
+# rsl-rl's without host syncs; the CPU, and configurations it does not cover, use rsl-rl's PPO.update.
+cuda_graph_update: true
 actor:
   class_name: MLPModel
   hidden_dims: [512, 256, 128]

@@ -21,6 +21,8 @@ def value_penalty(values: torch.Tensor, coef: float) -> torch.Tensor:
 class ARegPPO(GammaRegPPO):
     """GammaRegPPO + ``value_reg_coef`` * mean V(s)^2 in the critic loss."""
 
+    graphable_update = False  # the penalty rides on a critic forward hook, which the graphed step does not run
+
     def __init__(self, *args, value_reg_coef: float = 1e-3, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         if value_reg_coef < 0:

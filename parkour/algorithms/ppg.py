@@ -43,6 +43,8 @@ class PPGActorModel(MLPModel):
 class PPGPPO(GammaRegPPO):
     """GammaRegPPO policy phase + PPG auxiliary phase every ``n_policy_iterations`` updates."""
 
+    graphable_update = False  # the auxiliary phase steps the same optimizer and parameters outside the graph
+
     def __init__(
         self,
         *args,

@@ -1,0 +1,107 @@
+"""The graphed PPO update (parkour/algorithms/graphed_update.py) is rsl-rl's PPO.update: the same parameters, losses
+and adaptive learning rate after training; checkpoints that stock rsl-rl loads; a resume that continues alike.
+
+On the CPU the step runs eagerly (capture=False), the same code the CUDA graph records. ``compare(device, capture)``
+is also what the GPU check runs with capture=True.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from parkour.algorithms.graphed_update import GraphedUpdate, unsupported_reason
+from rsl_rl.runners import OnPolicyRunner
+from parkour.train_cfg import build_train_cfg
+from tests.algo_helpers import algo_cfg, params
+from tests.synthetic_vec_env import PointMassVecEnv
+
+
+def _runner(device="cpu", graphed=False, capture=False, seed=5, **algo_overrides):
+    # desired_kl this small makes the adaptive rule lower the learning rate within the first update
+    cfg = algo_cfg("dreg", **{"gamma_reg": 0.95, "desired_kl": 1e-4, "cuda_graph_update": False, **algo_overrides})
+    torch.manual_seed(seed)
+    env = PointMassVecEnv(num_envs=16, device=device)
+    runner = OnPolicyRunner(env, build_train_cfg(cfg["algo"], cfg["runner"]), log_dir=None, device=device)
+    if graphed:
+        runner.alg._graphed = GraphedUpdate(runner.alg, capture=capture)
+    return runner
+
+
+def _learn(runner, iters, seed=11):
+    torch.manual_seed(seed)
+    runner.learn(iters)
+    return params(runner.alg.actor), params(runner.alg.critic)
+
+
+def _close(a, b, tol):
+    for k in a:
+        assert torch.allclose(a[k], b[k], rtol=tol, atol=tol), (k, (a[k] - b[k]).abs().max().item())
+
+
+def compare(device="cpu", capture=False, iters=3, tol=2e-5):
+    """Train a stock and a graphed runner from the same seed; assert the same parameters and learning rate."""
+    stock, graphed = _runner(device), _runner(device, graphed=True, capture=capture)
+    lr0 = stock.alg.learning_rate
+    s, g = _learn(stock, iters), _learn(graphed, iters)
+    assert stock.alg.learning_rate != lr0  # the adaptive rule acted, so the comparison covers it
+    assert abs(graphed.alg.learning_rate - stock.alg.learning_rate) <= 1e-6 * stock.alg.learning_rate
+    for x, y in zip(s, g):
+        _close(x, y, tol)
+    return stock, graphed
+
+
+def test_graphed_step_trains_as_rsl_rl_update():
+    init = params(_runner().alg.actor)
+    stock, _ = compare()
+    # the comparison is not trivially met: training moved the parameters by far more than its tolerance
+    moved = max((params(stock.alg.actor)[k] - init[k]).abs().max().item() for k in init)
+    assert moved > 1e-3
+
+
+def test_losses_match_rsl_rl():
+    stock, graphed = _runner(), _runner(graphed=True)
+    for r in (stock, graphed):
+        torch.manual_seed(3)
+        r.alg.train_mode()
+        obs = r.env.get_observations()
+        with torch.inference_mode():
+            for _ in range(r.cfg["num_steps_per_env"]):
+                obs, rew, dones, extras = r.env.step(r.alg.act(obs))
+                r.alg.process_env_step(obs, rew, dones, extras)
+            r.alg.compute_returns(obs)
+    torch.manual_seed(4)
+    ls, ss = stock.alg.update()
+    torch.manual_seed(4)
+    lg, sg = graphed.alg.update()
+    for k in ("value", "surrogate", "entropy"):
+        assert abs(ls[k] - lg[k]) <= 1e-5 * max(1.0, abs(ls[k])), k
+    assert abs(ss["Model/mean_policy_std"] - sg["Model/mean_policy_std"]) < 1e-6
+
+
+def test_checkpoint_loads_into_stock_rsl_rl_and_resumes_alike(tmp_path):
+    graphed = _runner(graphed=True)
+    _learn(graphed, 2)
+    path = tmp_path / "model_2.pt"
+    graphed.save(str(path))
+    saved = torch.load(path, weights_only=False)["optimizer_state_dict"]["param_groups"][0]
+    assert isinstance(saved["lr"], float) and not saved["capturable"] and not saved["fused"]
+    stock, again = _runner(seed=9), _runner(graphed=True, seed=9)
+    stock.load(str(path))
+    again.load(str(path))
+    assert torch.is_tensor(again.alg.optimizer.param_groups[0]["lr"])
+    assert again.alg.learning_rate == stock.alg.learning_rate
+    s, g = _learn(stock, 2, seed=21), _learn(again, 2, seed=21)
+    for x, y in zip(s, g):
+        _close(x, y, 2e-5)
+
+
+def test_unsupported_configurations_fall_back():
+    assert unsupported_reason(_runner().alg) is None
+    assert "mini-batches" in unsupported_reason(_runner(num_mini_batches=7).alg)
+    cfg = algo_cfg("areg")
+    torch.manual_seed(0)
+    areg = OnPolicyRunner(PointMassVecEnv(num_envs=16), build_train_cfg(cfg["algo"], cfg["runner"]), log_dir=None,
+                          device="cpu")
+    assert "ARegPPO" in unsupported_reason(areg.alg)
+    # cuda_graph_update on the CPU leaves rsl-rl's update in place
+    assert _runner(cuda_graph_update=True).alg._graphed is None
