@@ -102,7 +102,7 @@ def _train(algo_name, iters=3, env_reward_scale=None, **algo_kw):
 
 def _train_stock(gamma, iters=3, env_reward_scale=None):
     cfg = algo_cfg("normal")
-    algo = {k: v for k, v in cfg["algo"].items() if k not in ("gamma_reg", "reward_scaling", "cuda_graph_update")}
+    algo = {k: v for k, v in cfg["algo"].items() if k not in ("gamma_reg", "reward_scaling", "cuda_graph_update", "cuda_graph_act")}
     algo.update(class_name="rsl_rl.algorithms:PPO", gamma=gamma)
     return _learn(make_runner(algo, cfg["runner"], seed=7), iters, env_reward_scale)
 

@@ -21,6 +21,8 @@ optimizer: adam
 # On CUDA: the update's mini-batch step as one CUDA graph (parkour/algorithms/graphed_update.py), the same step as
 # rsl-rl's without host syncs; the CPU, and configurations it does not cover, use rsl-rl's PPO.update.
 cuda_graph_update: true
+# On CUDA: rsl-rl's act (the rollout's policy step) replayed as a CUDA graph (parkour/algorithms/graphed_act.py).
+cuda_graph_act: false
 actor:
   class_name: MLPModel
   hidden_dims: [512, 256, 128]

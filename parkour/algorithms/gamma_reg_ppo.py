@@ -15,6 +15,7 @@ from tensordict import TensorDict
 
 from rsl_rl.algorithms import PPO
 
+from parkour.algorithms.graphed_act import GraphedAct
 from parkour.algorithms.graphed_update import GraphedUpdate, unsupported_reason
 
 
@@ -27,6 +28,7 @@ class GammaRegPPO(PPO):
 
     ``cuda_graph_update=True`` runs the update as parkour.algorithms.graphed_update's CUDA graph on a CUDA device
     (the same step as rsl-rl's, without host syncs); elsewhere, or for a configuration it does not cover, rsl-rl's.
+    ``cuda_graph_act=True`` replays rsl-rl's ``act`` as a CUDA graph in the rollout (parkour.algorithms.graphed_act).
     """
 
     # Subclasses that hook into rsl-rl's update (forward hooks, extra phases) set this False: the graphed step does
@@ -40,6 +42,7 @@ class GammaRegPPO(PPO):
         gamma_reg: float | None = None,
         reward_scaling: bool = False,
         cuda_graph_update: bool = False,
+        cuda_graph_act: bool = False,
         **kwargs,
     ) -> None:
         gamma_reg = gamma if gamma_reg is None else float(gamma_reg)
@@ -55,12 +58,20 @@ class GammaRegPPO(PPO):
         # rsl-rl logger over each episode).  Allocated lazily: num_envs is only known from the first step.
         self._episode_step: torch.Tensor | None = None
         self._graphed: GraphedUpdate | None = None
-        if cuda_graph_update and torch.device(self.device).type == "cuda":
+        on_cuda = torch.device(self.device).type == "cuda"
+        feedforward = not (self.actor.is_recurrent or self.critic.is_recurrent)
+        self._graphed_act = GraphedAct(self) if cuda_graph_act and on_cuda and feedforward else None
+        if cuda_graph_update and on_cuda:
             why = unsupported_reason(self)
             if why is None:
                 self._graphed = GraphedUpdate(self, capture=True)
             else:
                 print(f"[{type(self).__name__}] cuda_graph_update: using rsl-rl's update ({why})", flush=True)
+
+    def act(self, obs: TensorDict) -> torch.Tensor:
+        if self._graphed_act is not None:
+            return self._graphed_act.act(obs)
+        return super().act(obs)
 
     def process_env_step(
         self, obs: TensorDict, rewards: torch.Tensor, dones: torch.Tensor, extras: dict[str, torch.Tensor]
