@@ -6,7 +6,8 @@ done worlds -> pushes -> observations.  Everything stays on the device; the only
 `nonzero()` that lists the done worlds for QuadrupedSim.reset.  The two static-shape phases around it (post-physics:
 goals, rewards, terminations, episode statistics, curriculum, per-env reset bookkeeping, all masked by `dones`; and
 observations) update persistent buffers in place, so on CUDA each is replayed as one captured torch CUDA graph
-(env.cuda_graph) instead of a few hundred kernel launches.
+(env.cuda_graph) instead of a few hundred kernel launches; so is, on the box terrain, the write of every world's
+terrain boxes after resets (env.terrain.boxes_in_graph).
 
 Observation groups (fresh tensors every call, rsl-rl keeps references):
   policy = [x_t (48), m_t (132), h_t (10 x 48)]             -> 660
@@ -21,11 +22,13 @@ Morphology (cfg.morphology.xi / cfg.dr.mode): a fixed ξ for all worlds if morph
 
 from __future__ import annotations
 
+import contextlib
 import math
 import warnings
 
 import numpy as np
 import torch
+import warp as wp
 from omegaconf import OmegaConf
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
@@ -186,6 +189,7 @@ class ParkourEnv(VecEnv):
         self.extras = {}
         self._graphs = {}
         self._use_graphs = self.device.type == "cuda" and bool(ec.get("cuda_graph", True))
+        self._boxes_in_graph = self.box_terrain and bool(ec.terrain.get("boxes_in_graph", True))
         self._obs = self._obs_fn()                                           # allocates the obs buffers
         self.reset()
 
@@ -223,6 +227,18 @@ class ParkourEnv(VecEnv):
     def _terrain_boxes(self, ids):
         """(centre, half extents) (k, S, 3) of the box terrain of envs ``ids``: their current tiles."""
         return T.profile_boxes(self.sampler.profile[ids], self.sampler.y[ids], self._box_floor)
+
+    def _write_all_terrain_boxes(self):
+        """The "boxes" phase (box terrain, CUDA graphs, env.terrain.boxes_in_graph): every world's terrain boxes from
+        its current tile into the solver. Worlds that kept their tile get the same values again, so one captured graph
+        replaces _sim_reset's eager write for the reset worlds (~0.5 ms of Python and launches per step on a GPU)."""
+        # Newton's notify launches Warp kernels: on torch's (capturing) stream, so the graph records them. No
+        # sync_enter: it would wait on Warp's own stream, outside the capture; _run synchronises before the warm-up,
+        # and the replay (torch's default stream) is ordered with Warp's blocking stream as in QuadrupedSim.step
+        scope = (wp.ScopedStream(wp.stream_from_torch(torch.cuda.current_stream(self.device)), sync_enter=False)
+                 if self.device.type == "cuda" else contextlib.nullcontext())
+        with scope:
+            self.sim.set_terrain_boxes(self._arange, *self._terrain_boxes(self._arange))
 
     def _uniform(self, lo_hi, *shape):
         lo, hi = float(lo_hi[0]), float(lo_hi[1])
@@ -360,11 +376,16 @@ class ParkourEnv(VecEnv):
             self._rand_level.random_(0, self.terrain.num_rows, generator=self._gen)
 
     def _sim_reset(self, ids):
+        """QuadrupedSim.reset of worlds ids, and their terrain boxes (the tile may have changed with the curriculum):
+        eagerly for these worlds, or with CUDA graphs (boxes_in_graph) the graphed write of every world's."""
         k = len(ids)
         if k:
-            if self.box_terrain:  # the tile may have changed with the curriculum
+            graphed = self._boxes_in_graph and self._use_graphs
+            if self.box_terrain and not graphed:
                 self.sim.set_terrain_boxes(ids, *self._terrain_boxes(ids))
             self.sim.reset(ids, self.env_spawn[ids], self._spawn_yaw[ids], self.q0.expand(k, -1))
+            if graphed:
+                self._run("boxes", self._write_all_terrain_boxes)
 
     # ----------------------------------------------------------------------------------------------------------------
     # phase 1 (static shapes): after the physics step, before the resets

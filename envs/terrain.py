@@ -271,8 +271,11 @@ def profile_boxes(profile: torch.Tensor, y_range: torch.Tensor, floor: float, hi
     y0, y1 = y_range[:, None, 0].expand_as(x0), y_range[:, None, 1].expand_as(x0)
     centre = torch.stack([(x0 + x1) / 2, (y0 + y1) / 2, (top + floor) / 2], -1)
     half = torch.stack([(x1 - x0) / 2, (y1 - y0) / 2, (top - floor) / 2], -1)
-    centre = torch.where(pad[..., None], centre.new_tensor([0.0, 0.0, floor - hidden_below]), centre)
-    half = torch.where(pad[..., None], half.new_tensor([0.05, 0.05, 0.05]), half)
+    # device-side fills, no host-to-device copy: the CUDA graph of ParkourEnv's "boxes" phase records this
+    hidden = torch.zeros_like(centre)
+    hidden[..., 2] = floor - hidden_below
+    centre = torch.where(pad[..., None], hidden, centre)
+    half = torch.where(pad[..., None], 0.05, half)
     return centre, half
 
 

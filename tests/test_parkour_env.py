@@ -269,3 +269,48 @@ def test_box_terrain_follows_the_curriculum(env):
     np.testing.assert_allclose(np.delete(after, 1, 0), np.delete(before, 1, 0))
     assert torch.allclose(env.sampler.profile[1], torch.as_tensor(env.terrain.profile[lv, col], dtype=torch.float32),
                           equal_nan=True)
+
+
+def test_graphed_box_write_matches_the_per_reset_write(env, monkeypatch):
+    """With CUDA graphs (env.terrain.boxes_in_graph) resets leave the boxes to _write_all_terrain_boxes, which writes
+    every world's; run here eagerly (_run patched): the moved robots get their new tiles' boxes, as the per-reset write
+    gives them, the others keep theirs, and a direct call rewrites all of them from the current tiles."""
+    lay = env.sim.layout
+    local = lay.terrain_boxes - lay.shape_start
+
+    def solver_boxes():
+        a = env.sim.mujoco_arrays()
+        return np.stack([a["geom_pos"][:, local], a["geom_size"][:, local]])        # (2, N, S, 3)
+
+    writes, set_boxes = [], env.sim.set_terrain_boxes
+
+    def spy(ids, *boxes):
+        writes.append(len(ids))
+        set_boxes(ids, *boxes)
+
+    monkeypatch.setattr(env.sim, "set_terrain_boxes", spy)
+    moved = [0, 3]
+    mask = torch.zeros(N, dtype=torch.bool)
+    mask[moved] = True
+    env._reset_mask(mask)                                                           # CPU: the reset worlds, eagerly
+    monkeypatch.setattr(env, "_use_graphs", True)
+    monkeypatch.setattr(env, "_run", lambda name, fn: fn())
+    monkeypatch.setattr(env, "_boxes_in_graph", False)
+    env._reset_mask(mask)                                                           # switched off: the same
+    assert writes == [len(moved)] * 2
+    monkeypatch.setattr(env, "_boxes_in_graph", True)
+    before = solver_boxes()
+    writes.clear()
+    env.terrain_levels[moved] = (env.terrain_levels[moved] + 1) % env.terrain.num_rows
+    env._reset_mask(mask)
+    assert writes == [N]                                                            # all worlds, not the reset ones
+    assert torch.isnan(env.sampler.profile[..., 2]).any()                          # padding boxes are covered too
+    after = solver_boxes()
+    per_reset = torch.stack(env._terrain_boxes(torch.tensor(moved))).numpy()        # the ids path: T.profile_boxes
+    np.testing.assert_allclose(after[:, moved], per_reset, atol=1e-6)
+    assert not np.allclose(after[:, moved], before[:, moved])                       # they did change tiles
+    kept = [i for i in range(N) if i not in moved]
+    np.testing.assert_allclose(after[:, kept], before[:, kept], atol=1e-6)
+    set_boxes(env._arange, torch.zeros(N, len(local), 3), torch.full((N, len(local), 3), 0.01))  # clobber all
+    env._write_all_terrain_boxes()
+    np.testing.assert_allclose(solver_boxes(), after, atol=1e-6)
