@@ -130,6 +130,10 @@ class GraphedUpdate:
             return
         if self._graph is None:
             self._capture_step()
+            if self._graph is None:  # capture failed: this mini-batch, and the rest, eagerly
+                self.alg.optimizer.zero_grad(set_to_none=True)
+                self._step()
+                return
         self._graph.replay()
 
     def _capture_step(self) -> None:
