@@ -189,7 +189,7 @@ class ParkourEnv(VecEnv):
         self.extras = {}
         self._graphs = {}
         self._use_graphs = self.device.type == "cuda" and bool(ec.get("cuda_graph", True))
-        self._boxes_in_graph = self.box_terrain and bool(ec.terrain.get("boxes_in_graph", True))
+        self._boxes_in_graph = self.box_terrain and bool(ec.terrain.get("boxes_in_graph", False))
         self._obs = self._obs_fn()                                           # allocates the obs buffers
         self.reset()
 

@@ -7,6 +7,7 @@ is also what the GPU check runs with capture=True.
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from parkour.algorithms.graphed_update import GraphedUpdate, unsupported_reason
@@ -105,3 +106,42 @@ def test_unsupported_configurations_fall_back():
     assert "ARegPPO" in unsupported_reason(areg.alg)
     # cuda_graph_update on the CPU leaves rsl-rl's update in place
     assert _runner(cuda_graph_update=True).alg._graphed is None
+
+
+cuda = pytest.mark.skipif(not torch.cuda.is_available(), reason="CUDA graph capture needs a GPU")
+
+
+@cuda
+def test_captured_update_matches_rsl_rl_on_cuda(tmp_path):
+    """The captured graph, replayed: the same training as rsl-rl's update, and a resume that continues alike."""
+    stock, graphed = compare("cuda", capture=True, iters=4, tol=1e-4)
+    assert graphed.alg._graphed._graph is not None
+    graphed.save(str(tmp_path / "model_4.pt"))
+    again, stock2 = _runner("cuda", graphed=True, capture=True, seed=9), _runner("cuda", seed=9)
+    again.load(str(tmp_path / "model_4.pt"))
+    stock2.load(str(tmp_path / "model_4.pt"))
+    for x, y in zip(_learn(stock2, 3, seed=21), _learn(again, 3, seed=21)):
+        _close(x, y, 1e-4)
+
+
+@cuda
+def test_captured_act_matches_rsl_rl_on_cuda():
+    """The replayed policy step gives rsl-rl's values and action distribution on new observations (the samples
+    differ: graph-safe random numbers)."""
+    stock, graphed = _runner("cuda", seed=2), _runner("cuda", seed=2, cuda_graph_act=True)
+    assert graphed.alg._graphed_act is not None
+    obs = stock.env.get_observations()
+    with torch.inference_mode():
+        for i in range(4):                                   # eager warm-up, capture, then replays
+            o = obs.clone()
+            for v in o.values():
+                v.add_(0.1 * i)
+            stock.alg.act(o)
+            graphed.alg.act(o)
+            ts, tg = stock.alg.transition, graphed.alg.transition
+            assert torch.allclose(ts.values, tg.values, atol=1e-5)
+            for p, q in zip(ts.distribution_params, tg.distribution_params):
+                assert torch.allclose(p, q, atol=1e-5)
+            ts.clear()
+            tg.clear()
+    assert graphed.alg._graphed_act._graph is not None

@@ -314,3 +314,25 @@ def test_graphed_box_write_matches_the_per_reset_write(env, monkeypatch):
     set_boxes(env._arange, torch.zeros(N, len(local), 3), torch.full((N, len(local), 3), 0.01))  # clobber all
     env._write_all_terrain_boxes()
     np.testing.assert_allclose(solver_boxes(), after, atol=1e-6)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="the captured 'boxes' phase needs a GPU")
+def test_graphed_box_write_on_cuda():
+    """On a GPU the "boxes" phase is a replayed CUDA graph: the Warp launches of Newton's notify must be recorded in
+    it, not lost. After a curriculum move and a replay, the solver's geoms are the moved worlds' new tiles."""
+    env = ParkourEnv(compose(terrain={"boxes_in_graph": True}), "cuda:0")
+    for _ in range(3):
+        env.step(torch.zeros(N, env.num_actions, device=env.device))
+    assert env._use_graphs and "boxes" in env._graphs                              # captured, no fallback
+    lay = env.sim.layout
+    local = lay.terrain_boxes - lay.shape_start
+    moved = [1, 4]
+    mask = torch.zeros(N, dtype=torch.bool, device=env.device)
+    mask[moved] = True
+    env.terrain_levels[moved] = (env.terrain_levels[moved] + 1) % env.terrain.num_rows
+    env._reset_mask(mask)
+    torch.cuda.synchronize()
+    a = env.sim.mujoco_arrays()
+    want = [b.cpu().numpy() for b in env._terrain_boxes(torch.arange(N, device=env.device))]
+    np.testing.assert_allclose(a["geom_pos"][:, local], want[0], atol=1e-5)
+    np.testing.assert_allclose(a["geom_size"][:, local], want[1], atol=1e-5)

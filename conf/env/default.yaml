@@ -32,7 +32,9 @@ terrain:
   # hurdles and steps span the tile's width), the roughness left out (envs/terrain.py, docs/performance.md).
   physics: boxes
   box_apron: [10.0, 3.0]        # boxes: the tile's first / last segment [m along x] and its sides [m along y] reach this far out
-  boxes_in_graph: true          # boxes + CUDA graphs: after resets, one graphed write of every world's boxes (not eager per reset)
+  # boxes + CUDA graphs: after resets, one graphed write of every world's boxes instead of an eager write per reset.
+  # Opt-in until run on a GPU (session 9 had none; tests/test_parkour_env.py checks it on CUDA where there is one)
+  boxes_in_graph: false
 scan:                           # EP measured points, relative to the base, yaw-rotated
   x: [-0.45, 1.2, 12]
   y: [-0.75, 0.75, 11]
