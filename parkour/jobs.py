@@ -29,10 +29,9 @@ from parkour.train_cfg import build_train_cfg
 REPO = Path(__file__).resolve().parents[1]
 CONF_DIR = REPO / "conf"
 CHECKPOINT_RE = re.compile(r"^model_(\d+)\.pt$")
-# What a resumed run may change on the command line (where it runs, how long, how fast; not what it learns);
+# What a resumed run may change on the command line (where it runs, how long, how fast; not what it learns: the
+# CUDA graphs of the rollout policy step, of the update and of the terrain-box writes replay the same computation);
 # everything else comes from the run dir's saved overrides.
-# Overrides a resumed run may change: where and how fast it runs, not what it learns (the CUDA graphs of the rollout
-# policy step, of the update and of the terrain-box writes replay the same computation).
 RESUME_MUTABLE = ("device", "runner.max_iterations", "runner.save_interval", "torch_threads", "cuda_tf32",
                   "algo.cuda_graph_update", "algo.cuda_graph_act", "env.terrain.boxes_in_graph")
 # Overrides that locate the run rather than configure it.

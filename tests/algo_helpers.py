@@ -29,10 +29,10 @@ def algo_cfg(name: str, **overrides) -> dict:
     return {"algo": algo, "runner": runner}
 
 
-def make_runner(algo: dict, runner: dict, seed: int = 0, num_envs: int = 8) -> OnPolicyRunner:
+def make_runner(algo: dict, runner: dict, seed: int = 0, num_envs: int = 8, device: str = "cpu") -> OnPolicyRunner:
     torch.manual_seed(seed)
-    env = PointMassVecEnv(num_envs=num_envs)
-    return OnPolicyRunner(env, build_train_cfg(algo, runner), log_dir=None, device="cpu")
+    env = PointMassVecEnv(num_envs=num_envs, device=device)
+    return OnPolicyRunner(env, build_train_cfg(algo, runner), log_dir=None, device=device)
 
 
 def params(module: torch.nn.Module) -> dict[str, torch.Tensor]:

@@ -102,7 +102,8 @@ def _train(algo_name, iters=3, env_reward_scale=None, **algo_kw):
 
 def _train_stock(gamma, iters=3, env_reward_scale=None):
     cfg = algo_cfg("normal")
-    algo = {k: v for k, v in cfg["algo"].items() if k not in ("gamma_reg", "reward_scaling", "cuda_graph_update", "cuda_graph_act")}
+    ours = ("gamma_reg", "reward_scaling", "cuda_graph_update", "cuda_graph_act")  # GammaRegPPO's, not PPO's
+    algo = {k: v for k, v in cfg["algo"].items() if k not in ours}
     algo.update(class_name="rsl_rl.algorithms:PPO", gamma=gamma)
     return _learn(make_runner(algo, cfg["runner"], seed=7), iters, env_reward_scale)
 

@@ -11,18 +11,13 @@ import pytest
 import torch
 
 from parkour.algorithms.graphed_update import GraphedUpdate, unsupported_reason
-from rsl_rl.runners import OnPolicyRunner
-from parkour.train_cfg import build_train_cfg
-from tests.algo_helpers import algo_cfg, params
-from tests.synthetic_vec_env import PointMassVecEnv
+from tests.algo_helpers import algo_cfg, make_runner, params
 
 
 def _runner(device="cpu", graphed=False, capture=False, seed=5, **algo_overrides):
     # desired_kl this small makes the adaptive rule lower the learning rate within the first update
     cfg = algo_cfg("dreg", **{"gamma_reg": 0.95, "desired_kl": 1e-4, "cuda_graph_update": False, **algo_overrides})
-    torch.manual_seed(seed)
-    env = PointMassVecEnv(num_envs=16, device=device)
-    runner = OnPolicyRunner(env, build_train_cfg(cfg["algo"], cfg["runner"]), log_dir=None, device=device)
+    runner = make_runner(**cfg, seed=seed, num_envs=16, device=device)
     if graphed:
         runner.alg._graphed = GraphedUpdate(runner.alg, capture=capture)
     return runner
@@ -99,10 +94,7 @@ def test_checkpoint_loads_into_stock_rsl_rl_and_resumes_alike(tmp_path):
 def test_unsupported_configurations_fall_back():
     assert unsupported_reason(_runner().alg) is None
     assert "mini-batches" in unsupported_reason(_runner(num_mini_batches=7).alg)
-    cfg = algo_cfg("areg")
-    torch.manual_seed(0)
-    areg = OnPolicyRunner(PointMassVecEnv(num_envs=16), build_train_cfg(cfg["algo"], cfg["runner"]), log_dir=None,
-                          device="cpu")
+    areg = make_runner(**algo_cfg("areg"), num_envs=16)
     assert "ARegPPO" in unsupported_reason(areg.alg)
     # cuda_graph_update on the CPU leaves rsl-rl's update in place
     assert _runner(cuda_graph_update=True).alg._graphed is None

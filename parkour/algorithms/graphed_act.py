@@ -17,6 +17,8 @@ import warnings
 import torch
 from rsl_rl.algorithms import PPO
 
+from parkour.algorithms.graphed_update import side_stream
+
 
 class GraphedAct:
     """``act(obs)`` = ``PPO.act(alg, obs)``; the first call runs eagerly (warm-up), the second captures."""
@@ -35,13 +37,9 @@ class GraphedAct:
             self._signature, self._graph, self._calls = signature, None, 0
         if self._graph is None:
             self._calls += 1
-            if self._calls == 1:  # warm-up on a side stream, as CUDA graph capture requires
-                side = torch.cuda.Stream(self.device)
-                side.wait_stream(torch.cuda.current_stream(self.device))
-                with torch.cuda.stream(side):
-                    actions = PPO.act(alg, obs)
-                torch.cuda.current_stream(self.device).wait_stream(side)
-                return actions
+            if self._calls == 1:  # the eager warm-up
+                with side_stream(self.device):
+                    return PPO.act(alg, obs)
             if not self._capture(obs):
                 return PPO.act(alg, obs)
         for key, value in obs.items():

@@ -21,10 +21,21 @@ against ``PPO.update``, parameter for parameter, and also checks that its checkp
 from __future__ import annotations
 
 import warnings
-from contextlib import nullcontext
+from contextlib import contextmanager, nullcontext
 
 import torch
 from torch import nn
+
+
+@contextmanager
+def side_stream(device: torch.device):
+    """Run the body on a fresh CUDA stream ordered after, and then before, the current one: CUDA graph capture wants
+    the eager warm-up of what it records on a side stream."""
+    side = torch.cuda.Stream(device)
+    side.wait_stream(torch.cuda.current_stream(device))
+    with torch.cuda.stream(side):
+        yield
+    torch.cuda.current_stream(device).wait_stream(side)
 
 
 def unsupported_reason(alg) -> str | None:
@@ -78,18 +89,13 @@ class GraphedUpdate:
         self._sums.zero_()
         self.lr.fill_(float(alg.learning_rate))
         perm = torch.randperm(batch, requires_grad=False, device=self.device)  # rsl-rl: one permutation, all epochs
-        side = None
-        if self.capture and not self._warm:  # warm-up runs on a side stream, as CUDA graph capture requires
-            side = torch.cuda.Stream(self.device)
-            side.wait_stream(torch.cuda.current_stream(self.device))
-        with torch.cuda.stream(side) if side is not None else nullcontext():
+        warm_up = self.capture and not self._warm
+        with side_stream(self.device) if warm_up else nullcontext():
             for _ in range(alg.num_learning_epochs):
                 for i in range(alg.num_mini_batches):
                     self._idx.copy_(perm[i * mb:(i + 1) * mb])
                     self._run_step()
-        if side is not None:
-            torch.cuda.current_stream(self.device).wait_stream(side)
-            self._warm = True
+        self._warm = self._warm or warm_up
         # rsl-rl's closing part of the update: normalizers, mean losses, stats, storage.clear()
         obs = st.observations.flatten(0, 1)
         alg.actor.update_normalization(obs)
