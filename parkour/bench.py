@@ -4,7 +4,9 @@
                             [overrides...]
 
 Phases: physics (QuadrupedSim.step), obs/rewards/resets (rest of the env step), policy inference, rollout storage,
-PPO update (returns + epochs). Each phase is bracketed by a device synchronisation. --profile then runs one more
+PPO update (returns + epochs). Each phase is bracketed by a device synchronisation, which stalls the host's
+launching behind the device; so "ppo_steps_per_s" and "s_per_iter" time the same iterations again without those
+syncs, as training runs them, and "s_per_iter_phased" is the wall time of the split iterations. --profile then runs one more
 iteration under torch.profiler and prints the GPU kernels that took the most device time (Warp's, launched from
 its CUDA graphs, included). Not a test.
 """
@@ -19,7 +21,7 @@ from contextlib import nullcontext
 
 import torch
 
-from envs.bench import PhaseTimer, add_common_args, run, timed_physics
+from envs.bench import PhaseTimer, _sync, add_common_args, run, timed_physics
 from parkour import jobs
 
 
@@ -57,7 +59,15 @@ def bench_ppo(env, cfg, iterations: int, profile_top: int = 0) -> dict:
                 timer.total.clear()
                 t0 = time.perf_counter()
             obs = ppo_iteration(alg, env, obs, steps, timer)
-        wall = time.perf_counter() - t0
+        phased = time.perf_counter() - t0
+    # The same number of iterations again without the phase syncs, as OnPolicyRunner.learn runs them: the host
+    # queues the next phase while the device still runs the last. This is the end-to-end throughput.
+    _sync(dev)
+    t0 = time.perf_counter()
+    for _ in range(iterations):
+        obs = ppo_iteration(alg, env, obs, steps)
+    _sync(dev)
+    wall = time.perf_counter() - t0
     if profile_top:
         try:  # the profiler is a diagnostic: a CUPTI failure must not cost the timing row measured above
             print(profile_kernels(lambda: ppo_iteration(alg, env, obs, steps), dev, profile_top), flush=True)
@@ -68,6 +78,7 @@ def bench_ppo(env, cfg, iterations: int, profile_top: int = 0) -> dict:
     return {
         "ppo_steps_per_s": samples / wall,
         "s_per_iter": wall / iterations,
+        "s_per_iter_phased": phased / iterations,
         "s_collect": (tot["policy"] + tot["env"] + tot["storage"]) / iterations,
         "s_physics": tot.get("physics", 0.0) / iterations,
         "s_obs_rew": (tot["env"] - tot.get("physics", 0.0)) / iterations,
