@@ -190,6 +190,10 @@ class ParkourEnv(VecEnv):
         self._graphs = {}
         self._use_graphs = self.device.type == "cuda" and bool(ec.get("cuda_graph", True))
         self._boxes_in_graph = self.box_terrain and bool(ec.terrain.get("boxes_in_graph", False))
+        # The resets of a step as one more graph, so the step has no host sync. Dynamics DR drawn at every reset needs
+        # the reset worlds' indices, so it keeps the eager path.
+        self._reset_in_graph = bool(ec.get("reset_in_graph", False)) and \
+            not bool(self._dr.physical.resample_on_reset)
         self._obs = self._obs_fn()                                           # allocates the obs buffers
         self.reset()
 
@@ -228,16 +232,29 @@ class ParkourEnv(VecEnv):
         """(centre, half extents) (k, S, 3) of the box terrain of envs ``ids``: their current tiles."""
         return T.profile_boxes(self.sampler.profile[ids], self.sampler.y[ids], self._box_floor)
 
+    def _warp_on_torch_stream(self):
+        """Warp launches (Newton's notify, resets) on torch's current stream, so that a torch graph being captured
+        records them. No sync_enter: it would wait on Warp's own stream, outside the capture; _run synchronises
+        before the warm-up, and the replay (torch's default stream) is ordered with Warp's blocking stream as in
+        QuadrupedSim.step."""
+        if self.device.type != "cuda":
+            return contextlib.nullcontext()
+        return wp.ScopedStream(wp.stream_from_torch(torch.cuda.current_stream(self.device)), sync_enter=False)
+
+    def _reset_done_worlds(self):
+        """The "reset" phase (CUDA graphs, env.reset_in_graph): QuadrupedSim.reset_where of the worlds done this
+        step, at the spawn points _post_physics gave them, and with box terrain every world's boxes. The same
+        result as _sim_reset of their indices, without the host sync that finding the indices takes."""
+        with self._warp_on_torch_stream():
+            self.sim.reset_where(self._dones, self.env_spawn, self._spawn_yaw, self.q0.expand(self.num_envs, -1))
+            if self.box_terrain:
+                self._write_all_terrain_boxes()
+
     def _write_all_terrain_boxes(self):
         """The "boxes" phase (box terrain, CUDA graphs, env.terrain.boxes_in_graph): every world's terrain boxes from
         its current tile into the solver. Worlds that kept their tile get the same values again, so one captured graph
         replaces _sim_reset's eager write for the reset worlds (~0.5 ms of Python and launches per step on a GPU)."""
-        # Newton's notify launches Warp kernels: on torch's (capturing) stream, so the graph records them. No
-        # sync_enter: it would wait on Warp's own stream, outside the capture; _run synchronises before the warm-up,
-        # and the replay (torch's default stream) is ordered with Warp's blocking stream as in QuadrupedSim.step
-        scope = (wp.ScopedStream(wp.stream_from_torch(torch.cuda.current_stream(self.device)), sync_enter=False)
-                 if self.device.type == "cuda" else contextlib.nullcontext())
-        with scope:
+        with self._warp_on_torch_stream():  # Newton's notify launches Warp kernels
             self.sim.set_terrain_boxes(self._arange, *self._terrain_boxes(self._arange))
 
     def _uniform(self, lo_hi, *shape):
@@ -347,14 +364,19 @@ class ParkourEnv(VecEnv):
         self.common_step_counter += 1
         self._draw_reset_randoms()
         self._run("post", self._post_physics)          # rewards ... per-env reset bookkeeping, masked by dones
-        ids = self._dones.nonzero(as_tuple=False).squeeze(-1)   # the one host sync per step
-        log = {}
-        if ids.numel() > 0:
-            self._sim_reset(ids)
-            if bool(self._dr.physical.resample_on_reset):
-                self._apply_dynamics_dr(ids)
-            vec = self._log_vec.clone()
-            log = {k: vec[i] for i, k in enumerate(self._log_keys)}
+        if self._reset_in_graph:
+            self._run("reset", self._reset_done_worlds)
+            # Every step, as the step cannot know without a sync whether an episode ended: a step in which none
+            # did logs zeros (episodes_done 0). At thousands of robots some episode ends in practically every step.
+            log = self._step_log()
+        else:
+            ids = self._dones.nonzero(as_tuple=False).squeeze(-1)   # the one host sync per step
+            log = {}
+            if ids.numel() > 0:
+                self._sim_reset(ids)
+                if bool(self._dr.physical.resample_on_reset):
+                    self._apply_dynamics_dr(ids)
+                log = self._step_log()
         if self.push_interval and self.common_step_counter % self.push_interval == 0:
             mv = float(self._dr.push.max_vel)
             self.sim.push(None, self._uniform((-mv, mv), self.num_envs, 2))
@@ -362,6 +384,11 @@ class ParkourEnv(VecEnv):
         self._run("obs", self._obs_fn)
         self.extras = {"time_outs": self._time_out.clone(), "log": log}
         return self.get_observations(), self._rew.clone(), self._dones.clone(), self.extras
+
+    def _step_log(self) -> dict:
+        """extras["log"]: this step's means over the episodes that ended in it (a copy: the buffer is reused)."""
+        vec = self._log_vec.clone()
+        return {k: vec[i] for i, k in enumerate(self._log_keys)}
 
     def _draw_reset_randoms(self):
         """Random draws of the next resets, outside the graphs (a few kernels): command speed, spawn yaw, and the

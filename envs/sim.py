@@ -234,26 +234,36 @@ class QuadrupedSim:
         The trunk is pitched by base_pitch (k,), by default each world's standing pitch (``stand_pitch``: the tilt
         at which its front and hind feet of the default pose touch flat ground together). On device; other worlds
         are untouched."""
-        ids = torch.as_tensor(env_ids, device=self.device, dtype=torch.long)
-        base_pos = torch.as_tensor(base_pos, device=self.device, dtype=torch.float32)
-        base_yaw = torch.as_tensor(base_yaw, device=self.device, dtype=torch.float32)
-        joint_pos = torch.as_tensor(joint_pos, device=self.device, dtype=torch.float32)
-        base_pitch = self.stand_pitch[ids] if base_pitch is None else \
-            torch.as_tensor(base_pitch, device=self.device, dtype=torch.float32)
+        ids = torch.as_tensor(env_ids, device=self.device, dtype=torch.long).reshape(-1)
+        n = self.num_envs
+
+        def full(x, *shape):  # the k rows scattered into an (N, ...) tensor; reset_where reads only those rows
+            x = torch.as_tensor(x, device=self.device, dtype=torch.float32)
+            return torch.zeros(n, *shape, device=self.device).index_copy_(0, ids, x.reshape(len(ids), *shape))
+
+        mask = torch.zeros(n, dtype=torch.bool, device=self.device)
+        mask[ids] = True
+        self.reset_where(mask, full(base_pos, 3), full(base_yaw), full(joint_pos, 12),
+                         None if base_pitch is None else full(base_pitch))
+
+    def reset_where(self, mask, base_pos, base_yaw, joint_pos, base_pitch=None) -> None:
+        """``reset`` of the worlds where ``mask`` (N,) bool is set, from full-size inputs (N, 3), (N,), (N, 12) and
+        base_pitch (N,) (default ``stand_pitch``) of which only those rows are read. No host sync and no
+        shape that depends on the mask, so a CUDA graph can record it (env.reset_in_graph)."""
+        base_pitch = self.stand_pitch if base_pitch is None else base_pitch
         if not hasattr(self, "_init_pos"):  # the initial placement, restored after graph capture
-            self._init_pos, self._init_yaw, self._init_q = base_pos.clone(), base_yaw.clone(), joint_pos.clone()
-            self._init_pitch = base_pitch.clone()
-        jq, jqd, lay = self._jq(), self._jqd(), self.layout
-        jq[ids, 0:3] = base_pos
-        jq[ids, 3:7] = base_quat_xyzw(base_yaw, base_pitch)
-        jq[ids[:, None], self._q_index_t[None, :]] = joint_pos
-        jqd[ids] = 0.0
-        self._mask_t.zero_()
-        self._mask_t[ids] = True
-        self.torques[ids] = 0.0
-        self.foot_contact_force[ids] = 0.0
+            self._init_pos, self._init_yaw = base_pos.clone(), base_yaw.clone()
+            self._init_q, self._init_pitch = joint_pos.clone(), base_pitch.clone()
+        jq, jqd, m = self._jq(), self._jqd(), mask[:, None]
+        jq[:, 0:3] = torch.where(m, base_pos, jq[:, 0:3])
+        jq[:, 3:7] = torch.where(m, base_quat_xyzw(base_yaw, base_pitch), jq[:, 3:7])
+        jq[:, self._q_index_t] = torch.where(m, joint_pos, jq[:, self._q_index_t])
+        jqd.masked_fill_(m, 0.0)
+        self._mask_t[: self.num_envs].copy_(mask)
+        self.torques.masked_fill_(m, 0.0)
+        self.foot_contact_force.masked_fill_(m[:, :, None], 0.0)
         if self.body_sensor is not None:
-            self.body_contact_force[ids] = 0.0
+            self.body_contact_force.masked_fill_(m[:, :, None], 0.0)
         with wp.ScopedDevice(self.wp_device):
             # clears MuJoCo's warm start and applied forces of these worlds only (state left as written above)
             self.solver.reset(self.state_0, world_mask=self._reset_mask, flags=newton.StateFlags.NONE)

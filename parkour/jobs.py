@@ -30,10 +30,10 @@ REPO = Path(__file__).resolve().parents[1]
 CONF_DIR = REPO / "conf"
 CHECKPOINT_RE = re.compile(r"^model_(\d+)\.pt$")
 # What a resumed run may change on the command line (where it runs, how long, how fast; not what it learns: the
-# CUDA graphs of the rollout policy step, of the update and of the terrain-box writes replay the same computation);
-# everything else comes from the run dir's saved overrides.
+# CUDA graphs of the rollout policy step, of the update, of the terrain-box writes and of the resets replay the same
+# computation); everything else comes from the run dir's saved overrides.
 RESUME_MUTABLE = ("device", "runner.max_iterations", "runner.save_interval", "torch_threads", "cuda_tf32",
-                  "algo.cuda_graph_update", "algo.cuda_graph_act", "env.terrain.boxes_in_graph")
+                  "algo.cuda_graph_update", "algo.cuda_graph_act", "env.terrain.boxes_in_graph", "env.reset_in_graph")
 # Overrides that locate the run rather than configure it.
 RUN_LOCATION_KEYS = ("resume", "hydra.run.dir")
 META_FORMAT = "parkour-codesign/1"

@@ -336,3 +336,54 @@ def test_graphed_box_write_on_cuda():
     want = [b.cpu().numpy() for b in env._terrain_boxes(torch.arange(N, device=env.device))]
     np.testing.assert_allclose(a["geom_pos"][:, local], want[0], atol=1e-5)
     np.testing.assert_allclose(a["geom_size"][:, local], want[1], atol=1e-5)
+
+
+def _reset_paths_in_lockstep(device: str, steps: int = 30):
+    """Two envs alike but for env.reset_in_graph, stepped with the same random actions, some worlds timed out on
+    purpose and some moved to other tiles. The masked reset of every done world (no host sync, a graph on CUDA) must
+    give what the per-index reset gives: state, observations, rewards, dones, logs and the solver's terrain boxes."""
+    envs = [ParkourEnv(compose(reset_in_graph=flag), device) for flag in (False, True)]
+    gen = torch.Generator(device=device).manual_seed(3)
+    lay = envs[0].sim.layout
+    local = lay.terrain_boxes - lay.shape_start
+    ended = 0
+    for t in range(steps):
+        a = 2.0 * torch.randn(N, envs[0].num_actions, device=device, generator=gen)
+        outs = []
+        for e in envs:
+            if t % 7 == 3:                                  # two worlds time out, one of them on a harder tile
+                e.episode_length_buf[[t % N, (t + 2) % N]] = e.max_episode_length - 1
+                e.terrain_levels[t % N] = (e.terrain_levels[t % N] + 1) % e.terrain.num_rows
+            outs.append(e.step(a))
+        (o0, r0, d0, x0), (o1, r1, d1, x1) = outs
+        assert torch.equal(d0, d1) and torch.equal(x0["time_outs"], x1["time_outs"])
+        torch.testing.assert_close(r0, r1, atol=1e-5, rtol=1e-5)
+        for k in o0.keys():
+            torch.testing.assert_close(o0[k], o1[k], atol=1e-4, rtol=1e-4)
+        if d0.any():
+            ended += int(d0.sum())
+            assert set(x0["log"]) == set(x1["log"]) and x1["log"]["episodes_done"] == d0.sum()
+            for k in x0["log"]:
+                torch.testing.assert_close(x0["log"][k], x1["log"][k], atol=1e-5, rtol=1e-5)
+        else:
+            assert x0["log"] == {} and x1["log"]["episodes_done"] == 0   # the graphed path logs every step
+    assert ended >= 8                                        # the forced time-outs and the falls of random actions
+    for name in ("base_pos", "base_quat", "joint_pos", "joint_vel", "foot_pos"):
+        torch.testing.assert_close(getattr(envs[0].sim, name), getattr(envs[1].sim, name), atol=1e-4, rtol=1e-4)
+    assert torch.equal(envs[0].terrain_levels, envs[1].terrain_levels)
+    boxes = [e.sim.mujoco_arrays() for e in envs]
+    for key in ("geom_pos", "geom_size"):
+        np.testing.assert_allclose(boxes[0][key][:, local], boxes[1][key][:, local], atol=1e-5)
+    return envs
+
+
+def test_masked_reset_matches_the_per_index_reset():
+    """env.reset_in_graph on the CPU (no graph: the same masked reset, run eagerly)."""
+    _reset_paths_in_lockstep("cpu")
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="the captured 'reset' phase needs a GPU")
+def test_captured_reset_matches_the_per_index_reset_on_cuda():
+    """On a GPU the "reset" phase is a replayed CUDA graph (no fallback: a host sync in it would fail the capture)."""
+    envs = _reset_paths_in_lockstep("cuda:0")
+    assert envs[1]._use_graphs and "reset" in envs[1]._graphs

@@ -4,6 +4,10 @@ episode_length_s: 20.0          # 1000 policy steps at 50 Hz
 action_scale: 0.25              # joint target = q_default + 0.25 a
 clip_actions: 4.8               # EP clips a at 1.2 / action_scale
 cuda_graph: true                # on CUDA, replay the env's two static-shape phases as captured torch CUDA graphs
+# The resets of a step as a masked reset of every done world: no host sync in the step, and on CUDA one more
+# captured graph. Logs are then emitted every step (zeros with episodes_done 0 in a step where no episode ended).
+# Opt-in until measured on a GPU (tests/test_parkour_env.py checks it against the per-index reset, on CUDA too).
+reset_in_graph: false
 spawn:
   height_margin: 0.03           # spawn the trunk this far above its analytic standing height (per ξ)
   yaw_range: 0.0                # initial yaw ~ U(-r, r) [rad]
