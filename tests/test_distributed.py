@@ -141,5 +141,8 @@ def test_pretrain_under_torchrun_without_cuda_fails_in_one_line_and_writes_nothi
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode != 0
     err = proc.stdout + proc.stderr
-    assert err.count("pretrain: error: multi-GPU training (WORLD_SIZE=2) needs CUDA") == 2, err[-3000:]
+    # Each rank prints the one line, but torchrun SIGTERMs the other rank as soon as the first one exits, so the
+    # second line may never come (CI saw 1 of 2). What must hold: the line, and no traceback from our code.
+    assert 1 <= err.count("pretrain: error: multi-GPU training (WORLD_SIZE=2) needs CUDA") <= 2, err[-3000:]
+    assert f"{REPO / 'parkour'}" not in err and f"{REPO / 'envs'}" not in err, err[-3000:]
     assert not run.exists()
