@@ -242,9 +242,9 @@ class ParkourEnv(VecEnv):
         return wp.ScopedStream(wp.stream_from_torch(torch.cuda.current_stream(self.device)), sync_enter=False)
 
     def _reset_done_worlds(self):
-        """The "reset" phase (CUDA graphs, env.reset_in_graph): QuadrupedSim.reset_where of the worlds done this
-        step, at the spawn points _post_physics gave them, and with box terrain every world's boxes. The same
-        result as _sim_reset of their indices, without the host sync that finding the indices takes."""
+        """The "reset" phase of env.reset_in_graph (a CUDA graph on CUDA, eager on the CPU): QuadrupedSim.reset_where
+        of the worlds done this step, at the spawn points _post_physics gave them, and with box terrain every world's
+        boxes. The same result as _sim_reset of their indices, without the host sync that finding the indices takes."""
         with self._warp_on_torch_stream():
             self.sim.reset_where(self._dones, self.env_spawn, self._spawn_yaw, self.q0.expand(self.num_envs, -1))
             if self.box_terrain:
