@@ -244,9 +244,9 @@ class ParkourEnv(VecEnv):
     def _reset_done_worlds(self):
         """The "reset" phase of env.reset_in_graph (a CUDA graph on CUDA, eager on the CPU): QuadrupedSim.reset_where
         of the worlds done this step, at the spawn points _post_physics gave them, and with box terrain every world's
-        boxes. The same result as _sim_reset of their indices, without the host sync that finding the indices takes."""
+        boxes. The same result as _sim_reset, without the host sync that finding the done worlds' indices takes."""
         with self._warp_on_torch_stream():
-            self.sim.reset_where(self._dones, self.env_spawn, self._spawn_yaw, self.q0.expand(self.num_envs, -1))
+            self._place_at_spawn(self._dones)
             if self.box_terrain:
                 self._write_all_terrain_boxes()
 
@@ -343,7 +343,7 @@ class ParkourEnv(VecEnv):
     def _reset_mask(self, mask):
         self._draw_reset_randoms()
         self._begin_episodes(mask)
-        self._sim_reset(mask.nonzero(as_tuple=False).squeeze(-1))
+        self._sim_reset(mask, mask.nonzero(as_tuple=False).squeeze(-1))
         self._obs_mask.copy_(mask)
         self._run("obs", self._obs_fn)
         return self.get_observations()
@@ -373,7 +373,7 @@ class ParkourEnv(VecEnv):
             ids = self._dones.nonzero(as_tuple=False).squeeze(-1)   # the one host sync per step
             log = {}
             if ids.numel() > 0:
-                self._sim_reset(ids)
+                self._sim_reset(self._dones, ids)
                 if bool(self._dr.physical.resample_on_reset):
                     self._apply_dynamics_dr(ids)
                 log = self._step_log()
@@ -402,15 +402,19 @@ class ParkourEnv(VecEnv):
         if self.curriculum and str(self._env.curriculum.top) == "random":
             self._rand_level.random_(0, self.terrain.num_rows, generator=self._gen)
 
-    def _sim_reset(self, ids):
-        """QuadrupedSim.reset of worlds ids, and their terrain boxes (the tile may have changed with the curriculum):
-        eagerly for these worlds, or with CUDA graphs (boxes_in_graph) the graphed write of every world's."""
-        k = len(ids)
-        if k:
+    def _place_at_spawn(self, mask):
+        """QuadrupedSim.reset_where of the worlds in mask (N,), at their spawn points (set by _begin_episodes)."""
+        self.sim.reset_where(mask, self.env_spawn, self._spawn_yaw, self.q0.expand(self.num_envs, -1))
+
+    def _sim_reset(self, mask, ids):
+        """The reset of the worlds in mask (N,), whose indices are ids (k,), and their terrain boxes (the tile may
+        have changed with the curriculum): eagerly for these worlds, or with CUDA graphs (boxes_in_graph) the graphed
+        write of every world's."""
+        if len(ids):
             graphed = self._boxes_in_graph and self._use_graphs
             if self.box_terrain and not graphed:
                 self.sim.set_terrain_boxes(ids, *self._terrain_boxes(ids))
-            self.sim.reset(ids, self.env_spawn[ids], self._spawn_yaw[ids], self.q0.expand(k, -1))
+            self._place_at_spawn(mask)
             if graphed:
                 self._run("boxes", self._write_all_terrain_boxes)
 
@@ -563,7 +567,7 @@ class ParkourEnv(VecEnv):
 
     def _begin_episodes(self, mask):
         """Masked: new episode bookkeeping for the envs in mask (tile goals, spawn point, command, zeroed buffers).
-        QuadrupedSim.reset of the same envs follows (it needs their indices)."""
+        The sim reset of the same envs follows (_sim_reset, or _reset_done_worlds with env.reset_in_graph)."""
         m1 = mask[:, None]
         self.sampler.assign(mask, self.terrain_levels, self.terrain_cols)
         self.env_goals.copy_(torch.where(mask[:, None, None], self.tile_goals[self.terrain_levels,
