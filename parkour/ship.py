@@ -5,12 +5,19 @@ the optimizer state, which is two thirds of the file and which fine-tuning never
 ``overrides.json``, its reward curve (``reward_curve.png``), every tensorboard scalar (``scalars.csv``) and
 ``MODEL_CARD.md``: config, iterations, training time, device, and the evaluation sections given with ``--section``
 (markdown files, e.g. the jump ladder's ``ladder.md``), appended in order.
+
+A run resumed from a shipped checkpoint (a new leg of a long pre-training) only logged its own iterations:
+``--earlier checkpoints/generalist`` puts the earlier legs' scalars (that dir's ``scalars.csv``, the rows before this
+run's first iteration) in front of this run's, so the CSV, the reward curve and the card's training time cover the
+whole run. ``--earlier`` may be the ``--out`` dir itself: it is read before anything is written.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import json
+import math
 import shutil
 import sys
 from pathlib import Path
@@ -45,6 +52,45 @@ def summary(run_dir: Path, upto: int) -> dict:
             "final_mean_episode_length": float(np.mean(ep_len[last])) if len(ep_len) else float("nan")}
 
 
+def read_wide(path: Path) -> tuple[list[str], list[dict]]:
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    return (list(rows[0].keys()) if rows else []), rows
+
+
+def merge_earlier(earlier: tuple[tuple, tuple | None], out_csv: Path) -> dict:
+    """Put the earlier legs' rows (those before this leg's first step) in front of out_csv's, columns united; the
+    ".time" CSV is concatenated (its seconds restart with every leg). Returns the earlier legs' training seconds
+    and iteration count."""
+    (head_e, rows_e), time_e = earlier
+    head, rows = read_wide(out_csv)
+    first = min((int(r["step"]) for r in rows), default=math.inf)
+    rows_e = [r for r in rows_e if int(r["step"]) < first]
+    cols = head_e + [c for c in head if c not in head_e]
+    from codesign.experiments import common as C
+
+    C.write_csv(out_csv, cols, [[r.get(c, "") for c in cols] for r in rows_e + rows])
+    t_csv = out_csv.with_suffix(".time.csv")
+    if time_e is not None:
+        t_head, t_rows = read_wide(t_csv) if t_csv.is_file() else ([], [])
+        t_cols = time_e[0] + [c for c in t_head if c not in time_e[0]]
+        C.write_csv(t_csv, t_cols, [[r.get(c, "") for c in t_cols] for r in time_e[1] + t_rows])
+
+    def num(r, k):
+        try:
+            return float(r.get(k) or 0.0)
+        except ValueError:
+            return 0.0
+    secs = sum(num(r, "Performance/collection_time") + num(r, "Performance/learning_time") for r in rows_e)
+    return {"training_s": secs, "iterations": len(rows_e)}
+
+
+def curve_from_csv(path: Path, tag: str) -> tuple[np.ndarray, np.ndarray]:
+    _, rows = read_wide(path)
+    pts = [(int(r["step"]), float(r[tag])) for r in rows if r.get(tag) not in (None, "")]
+    return np.array([p[0] for p in pts], dtype=np.int64), np.array([p[1] for p in pts], dtype=np.float64)
+
+
 def card(cfg: dict, it: int, stats: dict, device_name: str, sections: list[str], src: Path) -> str:
     a, r, e = cfg["algo"], cfg["runner"], cfg["env"]
     rows = [("job", f"{cfg['job']} (task={cfg['task']['name']}, dr={cfg['dr']['mode']}, algo={a['name']})"),
@@ -68,16 +114,23 @@ def card(cfg: dict, it: int, stats: dict, device_name: str, sections: list[str],
     return "\n".join(out + [s.strip() + "\n" for s in sections])
 
 
-def ship(run_dir: Path, out: Path, iteration: int | None, device_name: str, sections: list[Path]) -> Path:
+def ship(run_dir: Path, out: Path, iteration: int | None, device_name: str, sections: list[Path],
+         earlier: Path | None = None) -> Path:
     run_dir = Path(run_dir)
     ckpts = jobs.list_checkpoints(run_dir)
     if not ckpts:
         raise jobs.JobError(f"no model_<it>.pt in {run_dir}")
     src = ckpts[-1] if iteration is None else run_dir / f"model_{iteration}.pt"
-    missing = [p for p in [run_dir / "config.yaml", *sections] if not Path(p).is_file()]
+    need = [run_dir / "config.yaml", *sections] + ([Path(earlier) / "scalars.csv"] if earlier is not None else [])
+    missing = [p for p in need if not Path(p).is_file()]
     if missing:
         raise jobs.JobError(f"not found: {missing[0]}")
     texts = [Path(p).read_text() for p in sections]  # read everything before writing anything
+    if earlier is not None:
+        if not list(run_dir.glob("events.out.tfevents.*")):
+            raise jobs.JobError(f"--earlier needs this run's tensorboard events, and {run_dir} has none")
+        t_e = Path(earlier) / "scalars.time.csv"
+        earlier = (read_wide(Path(earlier) / "scalars.csv"), read_wide(t_e) if t_e.is_file() else None)
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
     ckpt = jobs.read_checkpoint(src)
     it = int(ckpt.get("iter", -1))
@@ -91,7 +144,12 @@ def ship(run_dir: Path, out: Path, iteration: int | None, device_name: str, sect
 
     if list(run_dir.glob("events.out.tfevents.*")):
         curves.export_scalars(run_dir, out / "scalars.csv")
-    its, rew, _ = curves.read_curve(run_dir, "mean_reward", "Training/mean_reward")
+    if earlier is not None:
+        before = merge_earlier(earlier, out / "scalars.csv")
+        stats["training_s"] += before["training_s"]
+        its, rew = curve_from_csv(out / "scalars.csv", "Training/mean_reward")
+    else:
+        its, rew, _ = curves.read_curve(run_dir, "mean_reward", "Training/mean_reward")
     if len(its):
         curves.plot(["generalist"], [(its, rew, "progress.jsonl")], out / "reward_curve.png", smooth=10,
                     ylabel="mean episode return", title=f"{cfg['job']}: {cfg['task']['name']}, "
@@ -108,9 +166,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--iteration", type=int, default=None, help="default: the run's last model_<it>.pt")
     ap.add_argument("--device-name", default="unknown device", help="the device it trained on, for the card")
     ap.add_argument("--section", type=Path, action="append", default=[], help="markdown appended to the card")
+    ap.add_argument("--earlier", type=Path, default=None,
+                    help="a shipped dir whose scalars.csv holds the earlier legs of this run (may be --out)")
     a = ap.parse_args(argv)
     try:
-        out = ship(a.run_dir, a.out, a.iteration, a.device_name, a.section)
+        out = ship(a.run_dir, a.out, a.iteration, a.device_name, a.section, a.earlier)
     except jobs.JobError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

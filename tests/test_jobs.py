@@ -260,6 +260,12 @@ def test_ship_strips_the_optimizer_and_the_shipped_policy_fine_tunes(pretrained,
     res = jobs.train(cfg, cont)
     assert res["iterations"] == 3 and [p.name for p in jobs.list_checkpoints(cont)] == ["model_1.pt", "model_2.pt"]
     assert "optimizer_state_dict" in torch.load(cont / "model_2.pt", weights_only=False)
+    # shipping that second leg with --earlier: its scalars follow the first leg's, and the card's time sums both
+    two = ship.ship(cont, tmp_path / "two", None, "test CPU", [], earlier=out)
+    steps = [int(l.split(",")[0]) for l in (two / "scalars.csv").read_text().splitlines()[1:]]
+    assert steps == [0, 1, 2]
+    legs = [ship.summary(run, 1)["training_s"], ship.summary(cont, 2)["training_s"]]
+    assert f"{sum(legs):.0f} s collection" in (two / "MODEL_CARD.md").read_text() and legs[0] > 0
     with pytest.raises(jobs.JobError, match="no model_"):
         ship.ship(tmp_path / "empty", tmp_path / "x", None, "cpu", [])
 
