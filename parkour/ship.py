@@ -58,10 +58,9 @@ def read_wide(path: Path) -> tuple[list[str], list[dict]]:
     return (list(rows[0].keys()) if rows else []), rows
 
 
-def merge_earlier(earlier: tuple[tuple, tuple | None], out_csv: Path) -> dict:
+def merge_earlier(earlier: tuple[tuple, tuple | None], out_csv: Path) -> float:
     """Put the earlier legs' rows (those before this leg's first step) in front of out_csv's, columns united; the
-    ".time" CSV is concatenated (its seconds restart with every leg). Returns the earlier legs' training seconds
-    and iteration count."""
+    ".time" CSV is concatenated (its seconds restart with every leg). Returns the earlier legs' training seconds."""
     (head_e, rows_e), time_e = earlier
     head, rows = read_wide(out_csv)
     first = min((int(r["step"]) for r in rows), default=math.inf)
@@ -82,7 +81,7 @@ def merge_earlier(earlier: tuple[tuple, tuple | None], out_csv: Path) -> dict:
         except ValueError:
             return 0.0
     secs = sum(num(r, "Performance/collection_time") + num(r, "Performance/learning_time") for r in rows_e)
-    return {"training_s": secs, "iterations": len(rows_e)}
+    return secs
 
 
 def curve_from_csv(path: Path, tag: str) -> tuple[np.ndarray, np.ndarray]:
@@ -126,11 +125,13 @@ def ship(run_dir: Path, out: Path, iteration: int | None, device_name: str, sect
     if missing:
         raise jobs.JobError(f"not found: {missing[0]}")
     texts = [Path(p).read_text() for p in sections]  # read everything before writing anything
+    has_events = bool(list(run_dir.glob("events.out.tfevents.*")))
+    earlier_rows = None
     if earlier is not None:
-        if not list(run_dir.glob("events.out.tfevents.*")):
+        if not has_events:
             raise jobs.JobError(f"--earlier needs this run's tensorboard events, and {run_dir} has none")
         t_e = Path(earlier) / "scalars.time.csv"
-        earlier = (read_wide(Path(earlier) / "scalars.csv"), read_wide(t_e) if t_e.is_file() else None)
+        earlier_rows = (read_wide(Path(earlier) / "scalars.csv"), read_wide(t_e) if t_e.is_file() else None)
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
     ckpt = jobs.read_checkpoint(src)
     it = int(ckpt.get("iter", -1))
@@ -142,11 +143,10 @@ def ship(run_dir: Path, out: Path, iteration: int | None, device_name: str, sect
             shutil.copy2(run_dir / name, out / name)
     from codesign.experiments import curves
 
-    if list(run_dir.glob("events.out.tfevents.*")):
+    if has_events:
         curves.export_scalars(run_dir, out / "scalars.csv")
-    if earlier is not None:
-        before = merge_earlier(earlier, out / "scalars.csv")
-        stats["training_s"] += before["training_s"]
+    if earlier_rows is not None:
+        stats["training_s"] += merge_earlier(earlier_rows, out / "scalars.csv")
         its, rew = curve_from_csv(out / "scalars.csv", "Training/mean_reward")
     else:
         its, rew, _ = curves.read_curve(run_dir, "mean_reward", "Training/mean_reward")
