@@ -3,7 +3,8 @@
 Policy step (50 Hz): a -> clip(+-clip_actions) -> joint targets q_default + action_scale a -> QuadrupedSim.step
 (4 x 5 ms PD substeps) -> waypoints -> rewards -> terminations -> episode bookkeeping, curriculum and resets of the
 done worlds -> pushes -> observations.  Everything stays on the device; the only host sync per step is the
-`nonzero()` that lists the done worlds for QuadrupedSim.reset.  The two static-shape phases around it (post-physics:
+`nonzero()` that lists the done worlds for QuadrupedSim.reset (none with env.reset_in_graph: the masked
+QuadrupedSim.reset_where is captured as a "reset" graph instead).  The two static-shape phases around it (post-physics:
 goals, rewards, terminations, episode statistics, curriculum, per-env reset bookkeeping, all masked by `dones`; and
 observations) update persistent buffers in place, so on CUDA each is replayed as one captured torch CUDA graph
 (env.cuda_graph) instead of a few hundred kernel launches; so is, on the box terrain, the write of every world's
