@@ -17,6 +17,8 @@ Observation groups (fresh tensors every call, rsl-rl keeps references):
 extras: "time_outs" (N,) bool; "log" (on steps where episodes end): rew_<term> (episode sum / T, mean over the
   envs done this step), terrain_level, goal_fraction, fell, diverged (physics blew up), episodes_done.
 Evaluation: reset(), reset_eval_stats(), step ..., episode_stats("first"|"mean") -> STAT_KEYS + "episodes".
+The task (waypoints, rewards, terminations) is the TaskTerms mixin (envs.task_terms), the episode bookkeeping
+(statistics, log means, curriculum, new-episode buffers) the EpisodeBook mixin (envs.episodes).
 Morphology (cfg.morphology.xi / cfg.dr.mode): a fixed ξ for all worlds if morphology.xi is set; else spatial
 (each world ξ ~ U(bounds)), none (nominal), temporal (all worlds the first of the 81-grid; switch with set_morphology).
 """
@@ -38,11 +40,11 @@ from envs import morphology as morph
 from envs import observations as O
 from envs import rewards as R
 from envs import terrain as T
+from envs.episodes import STAT_KEYS, EpisodeBook  # noqa: F401 - STAT_KEYS re-exported
 from envs.sim import QuadrupedSim
+from envs.task_terms import TaskTerms
 
 HIP_IDX = (0, 3, 6, 9)
-STAT_KEYS = ("return", "goals_reached", "goal_fraction", "fell", "length", "max_gap_cleared",
-             "max_platform_cleared", "obstacles_cleared", "level")
 
 
 def temporal_xi(dr_cfg) -> np.ndarray:
@@ -91,7 +93,7 @@ class _Plain(dict):
         return cls({k: cls.of(v) if isinstance(v, dict) else v for k, v in c.items()})
 
 
-class ParkourEnv(VecEnv):
+class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
     def __init__(self, cfg, device: str = "cpu"):
         self.cfg = cfg
         self._env, self._task, self._dr = _Plain.of(cfg.env), _Plain.of(cfg.task), _Plain.of(cfg.dr)
@@ -470,121 +472,6 @@ class ParkourEnv(VecEnv):
                     gravity_b=O.projected_gravity(quat), foot_force=fc,
                     contact=fc.norm(dim=-1) > float(self._env.observations.contact_threshold))
 
-    def _goal_geometry(self):
-        """(current, next) waypoint xy of every env (N, 2); after the last one both stay on the last."""
-        G = self.num_goals
-        cur = self.env_goals[self._arange, self.goal_idx.clamp(max=G - 1)]
-        nxt = self.env_goals[self._arange, (self.goal_idx + 1).clamp(max=G - 1)]
-        return cur, nxt
-
-    def _goal_yaws(self, st):
-        """Current goal, heading to it (target yaw) and heading to the next one (EP's next_target_yaw)."""
-        cur, nxt = self._goal_geometry()
-        rel, rel_n = cur - st["pos"][:, :2], nxt - st["pos"][:, :2]
-        st["goal_xy"] = cur
-        st["target_yaw"] = torch.atan2(rel[:, 1], rel[:, 0])
-        st["next_target_yaw"] = torch.atan2(rel_n[:, 1], rel_n[:, 0])
-
-    def _update_goals(self, st):
-        cur, _ = self._goal_geometry()
-        reached = (cur - st["pos"][:, :2]).norm(dim=-1) < float(self._env.goals.reach_threshold)
-        self.goal_idx.add_((reached & (self.goal_idx < self.num_goals)).long())
-        self._goal_yaws(st)
-
-    def _rewards(self, st):
-        rc = self._env.rewards
-        s, dt = self.sim, self.dt
-        fn = {
-            "goal_tracking": lambda: R.goal_tracking(st["lin_vel_w"], st["pos"][:, :2], st["goal_xy"], self.v_cmd),
-            "clearance": lambda: R.clearance(st["contact"], self.sampler.on_edge(s.foot_pos[..., :2]))
-            * (self.terrain_levels > int(rc.clearance_above_level)).float(),
-            "yaw_tracking": lambda: R.yaw_tracking(st["yaw"], st["target_yaw"]),
-            "lin_vel_z": lambda: R.lin_vel_z(st["lin_vel_b"]),
-            "ang_vel_xy": lambda: R.ang_vel_xy(st["ang_vel_b"]),
-            "action_rate": lambda: R.action_rate(self.actions, self.last_actions),
-            "hip_position": lambda: R.hip_position(s.joint_pos, self.q0, self.hip_idx),
-            "joint_acceleration": lambda: R.joint_acceleration(s.joint_vel, self.last_joint_vel, dt),
-            "joint_cosmetic": lambda: R.joint_cosmetic(s.joint_pos, self.q0),
-            "torque_change": lambda: R.torque_change(s.torques, self.last_torques),
-            "torque_penalty": lambda: R.torque_penalty(s.torques),
-            "orientation": lambda: R.orientation(st["gravity_b"]),
-            "collision": lambda: R.collision(s.body_contact_force, float(rc.collision_threshold)),
-            "feet_stumble": lambda: R.feet_stumble(st["foot_force"], float(rc.stumble_ratio)),
-        }
-        raw = {k: fn[k]() for k in self.episode_sums}
-        w = R.weighted_terms(raw, self.reward_scales, dt)
-        return R.total(w, bool(rc.only_positive), self.num_envs, self.device), w
-
-    def _terminations(self, st):
-        tc = self._env.termination
-        h = self.sampler.heights(st["pos"][:, :2])
-        term = (st["roll"].abs() > float(tc.max_roll)) | (st["pitch"].abs() > float(tc.max_pitch))
-        term |= st["pos"][:, 2] < float(tc.min_base_z)
-        term |= st["pos"][:, 2] - h < float(tc.min_height_above_terrain)
-        term |= self._diverged
-        time_out = (self._episode_length >= self.max_episode_length) | (self.goal_idx >= self.num_goals)
-        return term, time_out & ~term                      # a fall on the last step is a fall, not a time-out
-
-    # ----------------------------------------------------------------------------------------------------------------
-    def _episode_values(self, terminated):
-        """Statistics of the current episode of every env (N,) (read where it ends)."""
-        lv, col = self.terrain_levels, self.terrain_cols
-        passed = self.max_x[:, None] > self.tile_obs_end[lv, col]              # (N, K) past the far edge
-        best = (self.tile_value[lv, col] * passed).max(dim=-1).values
-        ttype = self.tile_type[lv, col]
-        return {
-            "return": self.ep_return,
-            "goals_reached": self.goal_idx.float(),
-            "goal_fraction": self.goal_idx.float() / self.num_goals,
-            "fell": terminated.float(),
-            "length": self._episode_length.float(),
-            "max_gap_cleared": best * (ttype == T.TYPE_ID["gap"]),
-            "max_platform_cleared": best * (ttype == T.TYPE_ID["platform"]),
-            "obstacles_cleared": passed.float().sum(-1),
-            "level": lv.float(),
-        }
-
-    def _end_episodes(self, dones, terminated, st):
-        """Masked by dones: evaluation statistics, the per-step log means, the curriculum."""
-        vals = self._episode_values(terminated)
-        d = dones.float()
-        first = dones & (self._stats_count == 0)
-        for k, v in vals.items():
-            self._stats_first[k].copy_(torch.where(first, v, self._stats_first[k]))
-            self._stats_sum[k].add_(v * d)
-        self._stats_count.add_(dones.long())
-        T_s = float(self._env.episode_length_s)
-        nd = d.sum()
-        inv = 1.0 / nd.clamp(min=1.0)
-        logs = [(v * d).sum() * inv / T_s for v in self.episode_sums.values()]
-        logs += [self.terrain_levels.float().mean(), (vals["goal_fraction"] * d).sum() * inv,
-                 (vals["fell"] * d).sum() * inv, (self._diverged.float() * d).sum() * inv, nd]
-        self._log_vec.copy_(torch.stack(logs))
-        if self.curriculum:
-            dist = (st["pos"][:, :2] - self.env_spawn[:, :2]).norm(dim=-1)
-            new = T.update_levels(self.terrain_levels, dist, self.v_cmd, T_s, self.goal_idx >= self.num_goals,
-                                  self._env.curriculum, self.terrain.num_rows, rnd=self._rand_level)
-            self.terrain_levels.copy_(torch.where(dones, new, self.terrain_levels))
-
-    def _begin_episodes(self, mask):
-        """Masked: new episode bookkeeping for the envs in mask (tile goals, spawn point, command, zeroed buffers).
-        The sim reset of the same envs follows (_sim_reset, or _reset_done_worlds with env.reset_in_graph)."""
-        m1 = mask[:, None]
-        self.sampler.assign(mask, self.terrain_levels, self.terrain_cols)
-        self.env_goals.copy_(torch.where(mask[:, None, None], self.tile_goals[self.terrain_levels,
-                                                                             self.terrain_cols], self.env_goals))
-        spawn = self._spawn_pos()
-        self.env_spawn.copy_(torch.where(m1, spawn, self.env_spawn))
-        self.v_cmd.copy_(torch.where(mask, self._rand_v, self.v_cmd))
-        self.goal_idx.masked_fill_(mask, 0)
-        self._episode_length.masked_fill_(mask, 0)
-        self.actions.masked_fill_(m1, 0.0)
-        self.last_actions.masked_fill_(m1, 0.0)
-        self.max_x.copy_(torch.where(mask, spawn[:, 0], self.max_x))
-        self.ep_return.masked_fill_(mask, 0.0)
-        for v in self.episode_sums.values():
-            v.masked_fill_(mask, 0.0)
-
     # ----------------------------------------------------------------------------------------------------------------
     # phase 2 (static shapes): observations, after the resets
     def _obs_fn(self) -> dict:
@@ -608,25 +495,3 @@ class ParkourEnv(VecEnv):
         self._obs["policy"].copy_(policy)
         self._obs["critic"].copy_(critic)
         return self._obs
-
-    # ----------------------------------------------------------------------------------------------------------------
-    # evaluation statistics
-    def reset_eval_stats(self) -> None:
-        for d in (self._stats_first, self._stats_sum):
-            for v in d.values():
-                v.zero_()
-        self._stats_count.zero_()
-
-    def episode_stats(self, reduce: str = "first") -> dict:
-        """Per-env statistics of completed episodes since reset_eval_stats(): reduce="first" -> the first completed
-        episode, "mean" -> mean over completed episodes. Keys STAT_KEYS (N,) + "episodes" (N,) completed counts.
-        Envs with no completed episode hold 0 (check "episodes")."""
-        cnt = self._stats_count
-        if reduce == "first":
-            out = {k: v.clone() for k, v in self._stats_first.items()}
-        elif reduce == "mean":
-            out = {k: v / cnt.clamp(min=1) for k, v in self._stats_sum.items()}
-        else:
-            raise ValueError("reduce must be 'first' or 'mean'")
-        out["episodes"] = cnt.clone()
-        return out
