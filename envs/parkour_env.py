@@ -40,7 +40,7 @@ from envs import morphology as morph
 from envs import observations as O
 from envs import rewards as R
 from envs import terrain as T
-from envs.episodes import STAT_KEYS, EpisodeBook  # noqa: F401 - STAT_KEYS re-exported
+from envs.episodes import STAT_KEYS, EpisodeBook
 from envs.sim import QuadrupedSim
 from envs.task_terms import TaskTerms
 
