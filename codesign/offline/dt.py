@@ -117,6 +117,10 @@ class DTPolicy:
 
     Call ``act(state)`` then ``observe(rewards, dones)`` once per policy step. Each env's return-to-go starts at
     ``target_return`` (a float or one per env) and is decremented by the rewards it receives.
+
+    Each step re-encodes the whole window (3K tokens) rather than caching keys and values: once the window is full,
+    the oldest step drops out and every remaining token's hidden state changes (each attended to it), so a KV cache
+    would not give the model the inputs it was trained on.
     """
 
     def __init__(self, model: DecisionTransformer, num_envs: int, target_return, device="cpu"):
