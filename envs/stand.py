@@ -23,6 +23,16 @@ from envs import morphology as morph
 CONF = Path(__file__).resolve().parents[1] / "conf" / "sim" / "default.yaml"
 FELL_TILT = 1.0  # [rad] roll or pitch beyond this counts as fallen
 FELL_HEIGHT = 0.5  # base below this fraction of the nominal standing height counts as fallen
+# A trunk or thigh box on the ground is not standing, however small the tilt: (1.4, 0.6, 1.4, 1.4) ends on its front
+# thighs at 56.9° of pitch, under FELL_TILT. A calf on the ground is kneeling, which still holds the trunk up.
+
+
+def fallen(height: float, nominal: float, roll: float, pitch: float, contacts=()) -> bool:
+    """Whether a robot held at its default pose has fallen: non-finite or low base, large tilt, or a trunk or
+    thigh box touching the ground (``contacts``: names of the bodies other than feet that touch it)."""
+    if not np.isfinite(height) or height < FELL_HEIGHT * nominal or max(abs(roll), abs(pitch)) > FELL_TILT:
+        return True
+    return any(name == "trunk" or name.endswith("_thigh") for name in contacts)
 
 
 def roll_pitch(quat_xyzw: np.ndarray) -> tuple[float, float]:
@@ -67,7 +77,8 @@ def main(argv=None) -> int:
         nominal = morph.nominal_standing_height(xi[k])[0]
         roll, pitch = roll_pitch(quat[k])
         h = float(pos[k, 2])
-        fell = bool(not np.isfinite(h) or h < FELL_HEIGHT * nominal or max(abs(roll), abs(pitch)) > FELL_TILT)
+        touching = [name for name, f in zip(sim.BODY_CONTACT_NAMES, body[k]) if f > 1.0]
+        fell = fallen(h, nominal, roll, pitch, touching)
         print(json.dumps({
             "xi": [round(float(v), 6) for v in xi[k]],
             "base_height": round(h, 5),
@@ -76,7 +87,7 @@ def main(argv=None) -> int:
             "height_from_joint_angles": round(float(morph.nominal_standing_height(xi[k], q[k].astype(float))[0]), 5),
             "pitch_deg": round(math.degrees(pitch), 2),
             "feet_in_contact": int((fz[k] > 1.0).sum()),
-            "other_contacts": [name for name, f in zip(sim.BODY_CONTACT_NAMES, body[k]) if f > 1.0],
+            "other_contacts": touching,
         }))
     return 0
 
