@@ -40,6 +40,7 @@ from envs import morphology as morph
 from envs import observations as O
 from envs import rewards as R
 from envs import terrain as T
+from envs.cuda_graphs import capture, side_stream
 from envs.episodes import STAT_KEYS, EpisodeBook
 from envs.sim import QuadrupedSim
 from envs.task_terms import TaskTerms
@@ -280,18 +281,13 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
             g.replay()
             return None
         torch.cuda.synchronize(self.device)
-        side = torch.cuda.Stream(self.device)
-        side.wait_stream(torch.cuda.current_stream(self.device))
-        with torch.cuda.stream(side):
+        with side_stream(self.device):
             fn()                                            # the real computation of this call
-        torch.cuda.current_stream(self.device).wait_stream(side)
         torch.cuda.synchronize(self.device)
         g = torch.cuda.CUDAGraph()
-        try:
-            with torch.cuda.graph(g):                       # records only: state is not advanced twice
-                fn()
-        except Exception as err:  # noqa: BLE001 - keep training, eagerly, but say so
-            warnings.warn(f"CUDA graph capture of '{name}' failed ({type(err).__name__}: {err}); running eagerly")
+        err = capture(g, fn, self.device)                   # records only: state is not advanced twice
+        if err is not None:  # keep training, eagerly, but say so
+            warnings.warn(f"CUDA graph capture of '{name}' failed ({err}); running eagerly")
             self._use_graphs = False
             return None
         self._graphs[name] = g

@@ -10,7 +10,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from parkour.algorithms.graphed_update import GraphedUpdate, unsupported_reason
+from envs.cuda_graphs import capture
+from parkour.algorithms.graphed_update import GraphedUpdate, graph_safe_sampling, unsupported_reason
 from tests.algo_helpers import algo_cfg, make_runner, params
 
 
@@ -103,6 +104,39 @@ def test_unsupported_configurations_fall_back():
 cuda = pytest.mark.skipif(not torch.cuda.is_available(), reason="CUDA graph capture needs a GPU")
 
 
+def test_graph_safe_sampling_draws_rsl_rls_samples():
+    """graph_safe_sampling (no host sync, so a CUDA graph can record the sampling) draws, from the same generator
+    state, the very samples of rsl-rl's torch.normal, and is undone on exit."""
+    runner = _runner()
+    actor, obs = runner.alg.actor, runner.env.get_observations()
+    torch.manual_seed(4)
+    stock = actor(obs, stochastic_output=True)
+    with graph_safe_sampling(actor):
+        assert "sample" in vars(actor.distribution)
+        torch.manual_seed(4)
+        safe = actor(obs, stochastic_output=True)
+    assert "sample" not in vars(actor.distribution)
+    assert torch.equal(stock, safe)
+    torch.manual_seed(5)
+    assert not torch.equal(actor(obs, stochastic_output=True), stock)  # the equality is not that of a constant
+
+
+@cuda
+def test_failed_capture_leaves_stream_and_generator_usable_on_cuda():
+    """A capture broken by a host sync (torch.normal's std check) returns the error, naming that op, with the
+    current stream and the default generator restored: eager random ops afterwards work, on the same stream."""
+    stream = torch.cuda.current_stream()
+    mean, std = torch.zeros(8, device="cuda"), torch.ones(8, device="cuda")
+    torch.normal(mean, std)                              # eager: fine
+    err = capture(torch.cuda.CUDAGraph(), lambda: torch.normal(mean, std), torch.device("cuda"))
+    assert err is not None and "first:" in str(err)
+    assert torch.cuda.current_stream() == stream
+    torch.normal(mean, std)
+    torch.randn(8, device="cuda")
+    g = torch.cuda.CUDAGraph()                           # and a capturable body still captures afterwards
+    assert capture(g, lambda: torch.randn(8, device="cuda"), torch.device("cuda")) is None
+
+
 @cuda
 def test_captured_update_matches_rsl_rl_on_cuda(tmp_path):
     """The captured graph, replayed: the same training as rsl-rl's update, and a resume that continues alike."""
@@ -118,8 +152,7 @@ def test_captured_update_matches_rsl_rl_on_cuda(tmp_path):
 
 @cuda
 def test_captured_act_matches_rsl_rl_on_cuda():
-    """The replayed policy step gives rsl-rl's values and action distribution on new observations (the samples
-    differ: graph-safe random numbers)."""
+    """The replayed policy step gives rsl-rl's values and action distribution on new observations."""
     stock, graphed = _runner("cuda", seed=2), _runner("cuda", seed=2, cuda_graph_act=True)
     assert graphed.alg._graphed_act is not None
     obs = stock.env.get_observations()

@@ -382,8 +382,52 @@ def test_masked_reset_matches_the_per_index_reset():
     _reset_paths_in_lockstep("cpu")
 
 
+def _reset_worlds_start_at_spawn(device: str, steps: int = 30):
+    """One env with env.reset_in_graph, stepped with random actions, some worlds timed out on purpose and some moved
+    to other tiles. After every step, each world done in it stands where its next episode begins: its spawn point on
+    its (possibly new) tile, the spawn yaw and its standing pitch, the default joint pose, at rest; and every world's
+    solver boxes are its current tile's. This checks the reset itself, not two simulations against each other, so it
+    holds on a GPU too, whose contact solver need not give the last bits twice alike."""
+    from envs.sim_build import base_quat_xyzw
+
+    env = ParkourEnv(compose(reset_in_graph=True), device)
+    gen = torch.Generator(device=device).manual_seed(3)
+    lay = env.sim.layout
+    local = lay.terrain_boxes - lay.shape_start
+    ended = 0
+    for t in range(steps):
+        if t % 7 == 3:
+            env.episode_length_buf[[t % N, (t + 2) % N]] = env.max_episode_length - 1
+            env.terrain_levels[t % N] = (env.terrain_levels[t % N] + 1) % env.terrain.num_rows
+        _, _, done, _ = env.step(2.0 * torch.randn(N, env.num_actions, device=device, generator=gen))
+        if not done.any():
+            continue
+        ended += int(done.sum())
+        sim = env.sim
+        torch.testing.assert_close(sim.base_pos[done], env.env_spawn[done], atol=1e-5, rtol=0)
+        want = base_quat_xyzw(env._spawn_yaw, sim.stand_pitch)[done]
+        got = sim.base_quat[done]
+        assert torch.allclose((got * want).sum(-1).abs(), torch.ones(len(got), device=device), atol=1e-5)
+        torch.testing.assert_close(sim.joint_pos[done], env.q0.expand(N, -1)[done], atol=1e-5, rtol=0)
+        assert float(sim.joint_vel[done].abs().max()) == 0.0
+        boxes = env.sim.mujoco_arrays()
+        tiles = [b.cpu().numpy() for b in env._terrain_boxes(torch.arange(N, device=device))]
+        np.testing.assert_allclose(boxes["geom_pos"][:, local], tiles[0], atol=1e-5)
+        np.testing.assert_allclose(boxes["geom_size"][:, local], tiles[1], atol=1e-5)
+    assert ended >= 8                                        # the forced time-outs and the falls of random actions
+    return env
+
+
+def test_masked_reset_puts_done_worlds_at_their_spawn():
+    """The same check on the CPU (the masked reset, run eagerly)."""
+    _reset_worlds_start_at_spawn("cpu")
+
+
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="the captured 'reset' phase needs a GPU")
-def test_captured_reset_matches_the_per_index_reset_on_cuda():
-    """On a GPU the "reset" phase is a replayed CUDA graph (no fallback: a host sync in it would fail the capture)."""
-    envs = _reset_paths_in_lockstep("cuda:0")
-    assert envs[1]._use_graphs and "reset" in envs[1]._graphs
+def test_captured_reset_puts_done_worlds_at_their_spawn_on_cuda():
+    """On a GPU the "reset" phase is a replayed CUDA graph (no fallback: a host sync in it would fail the capture).
+    The lockstep comparison with the per-index reset above is CPU only: on an H200 (session 35) two envs' observations
+    differed in 70 of 3960 elements, by up to 0.033, after 30 steps of random actions whose rewards and dones had
+    matched; this checks what a replay must get right instead."""
+    env = _reset_worlds_start_at_spawn("cuda:0")
+    assert env._use_graphs and "reset" in env._graphs

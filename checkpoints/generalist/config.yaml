@@ -29,6 +29,7 @@ sim:
   iterations: 10
   ls_iterations: 10
   tolerance: 1.0e-08
+  native_ccd: false
   ccd_iterations: 35
   solver_limit_warnings: true
   nconmax: 48
@@ -41,6 +42,7 @@ env:
   action_scale: 0.25
   clip_actions: 4.8
   cuda_graph: true
+  reset_in_graph: false
   spawn:
     height_margin: 0.03
     yaw_range: 0.0
@@ -67,6 +69,7 @@ env:
     box_apron:
     - 10.0
     - 3.0
+    boxes_in_graph: false
   scan:
     x:
     - -0.45
@@ -210,6 +213,8 @@ algo:
   num_mini_batches: 4
   max_grad_norm: 1.0
   optimizer: adam
+  cuda_graph_update: false
+  cuda_graph_act: false
   actor:
     class_name: MLPModel
     hidden_dims:

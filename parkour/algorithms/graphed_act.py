@@ -6,8 +6,9 @@ arithmetic is well under 0.1 ms.
 
 How: the graph records rsl-rl's own ``act`` on a static copy of the observations. A replay refills the copy, replays
 the graph, and points the transition at the graph's output tensors. The storage copies them in ``process_env_step``,
-before the next replay overwrites them. The sampling noise comes from torch's graph-safe generator: the same
-distribution as eager sampling, but other draws. Observations of another shape or structure cause a new capture.
+before the next replay overwrites them. The Gaussian is sampled as ``Normal.rsample`` does (graph_safe_sampling:
+``torch.normal`` with a tensor std syncs with the host), its noise from torch's graph-safe generator: the same
+distribution as eager sampling. Observations of another shape or structure cause a new capture.
 """
 
 from __future__ import annotations
@@ -17,7 +18,8 @@ import warnings
 import torch
 from rsl_rl.algorithms import PPO
 
-from parkour.algorithms.graphed_update import side_stream
+from envs.cuda_graphs import capture, side_stream
+from parkour.algorithms.graphed_update import graph_safe_sampling
 
 
 class GraphedAct:
@@ -56,12 +58,10 @@ class GraphedAct:
         self._obs = obs.clone()
         graph = torch.cuda.CUDAGraph()
         torch.cuda.synchronize(self.device)
-        try:
-            with torch.cuda.graph(graph):
-                PPO.act(alg, self._obs)
-        except Exception as err:  # noqa: BLE001 - keep training, eagerly, but say so
-            warnings.warn(f"CUDA graph capture of the policy step failed ({type(err).__name__}: {err}); "
-                          "running rsl-rl's act eagerly")
+        with graph_safe_sampling(alg.actor):
+            err = capture(graph, lambda: PPO.act(alg, self._obs), self.device)
+        if err is not None:  # keep training, eagerly, but say so
+            warnings.warn(f"CUDA graph capture of the policy step failed ({err}); running rsl-rl's act eagerly")
             alg._graphed_act = None
             return False
         t = alg.transition

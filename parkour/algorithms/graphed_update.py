@@ -25,17 +25,36 @@ from contextlib import contextmanager, nullcontext
 
 import torch
 from torch import nn
+from torch.distributions import Normal
+
+from envs.cuda_graphs import capture, side_stream
 
 
 @contextmanager
-def side_stream(device: torch.device):
-    """Run the body on a fresh CUDA stream ordered after, and then before, the current one: CUDA graph capture wants
-    the eager warm-up of what it records on a side stream."""
-    side = torch.cuda.Stream(device)
-    side.wait_stream(torch.cuda.current_stream(device))
-    with torch.cuda.stream(side):
+def graph_safe_sampling(model):
+    """Within the body, ``model``'s Gaussian samples as ``Normal.rsample`` does, ``loc + scale * eps`` with eps from
+    ``normal_()``, instead of ``torch.normal(loc, scale)``, whose check that every std is >= 0 syncs with the host
+    (``.item()``) and so cannot be captured in a CUDA graph (torch 2.11). The same kernel draws eps from the same
+    generator, so the samples are the same, bit for bit (tests/test_graphed_update.py). Other distributions sample
+    as rsl-rl does."""
+    dist = getattr(model, "distribution", None)
+    if dist is None:
         yield
-    torch.cuda.current_stream(device).wait_stream(side)
+        return
+    stock = dist.sample
+
+    def sample():
+        d = dist._distribution
+        if not isinstance(d, Normal):
+            return stock()
+        with torch.no_grad():
+            return d.rsample()
+
+    dist.sample = sample
+    try:
+        yield
+    finally:
+        del dist.sample  # the instance attribute: back to the class's method
 
 
 def unsupported_reason(alg) -> str | None:
@@ -146,12 +165,10 @@ class GraphedUpdate:
         # Capture records without running; the gradients it allocates stay the graph's, written by every replay.
         self.alg.optimizer.zero_grad(set_to_none=True)
         graph = torch.cuda.CUDAGraph()
-        try:
-            with torch.cuda.graph(graph):
-                self._step()
-        except Exception as err:  # noqa: BLE001 - keep training, eagerly, but say so
-            warnings.warn(f"CUDA graph capture of the PPO update failed ({type(err).__name__}: {err}); "
-                          "running the same step eagerly")
+        with graph_safe_sampling(self.alg.actor):
+            err = capture(graph, self._step, self.device)
+        if err is not None:  # keep training, eagerly, but say so
+            warnings.warn(f"CUDA graph capture of the PPO update failed ({err}); running the same step eagerly")
             self.capture = False
             return
         self._graph = graph
