@@ -18,8 +18,9 @@ num_learning_epochs: 5
 num_mini_batches: 4
 max_grad_norm: 1.0
 optimizer: adam
-# CUDA graphs for the PPO side (docs/performance.md, session 9). Opt-in: checked against rsl-rl on the CPU (eagerly,
-# tests/test_graphed_update.py) but not yet run on a GPU; the CUDA checks in that file are the first thing to run.
+# CUDA graphs for the PPO side (docs/performance.md, sessions 9 and 35). Opt-in: checked against rsl-rl on the CPU
+# (eagerly, tests/test_graphed_update.py). Their first GPU run (session 35, H200) failed to capture; the sampling in
+# the captures changed since, CPU-checked only. The CUDA checks in that file are the first thing to run.
 # cuda_graph_update: the update's mini-batch step as one CUDA graph (parkour/algorithms/graphed_update.py), the same
 # step as rsl-rl's without host syncs; the CPU, and configurations it does not cover, use rsl-rl's PPO.update.
 cuda_graph_update: false
