@@ -35,8 +35,8 @@ def graph_safe_sampling(model):
     """Within the body, ``model``'s Gaussian samples as ``Normal.rsample`` does, ``loc + scale * eps`` with eps from
     ``normal_()``, instead of ``torch.normal(loc, scale)``, whose check that every std is >= 0 syncs with the host
     (``.item()``) and so cannot be captured in a CUDA graph (torch 2.11). The same kernel draws eps from the same
-    generator, so the samples are the same, bit for bit (tests/test_graphed_update.py). Other distributions sample
-    as rsl-rl does."""
+    generator, so the samples are the same, bit for bit on the CPU (tests/test_graphed_update.py). Other
+    distributions sample as rsl-rl does."""
     dist = getattr(model, "distribution", None)
     if dist is None:
         yield
