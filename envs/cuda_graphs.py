@@ -51,5 +51,5 @@ def _release_generator(device: torch.device) -> None:
     gen = torch.cuda.default_generators[index]
     try:
         gen.graphsafe_set_state(gen.clone_state())
-    except RuntimeError:  # a torch without graph-safe generator states: nothing to undo there
+    except RuntimeError:  # torch refused the swap: the eager fallback's first random op will raise, not run wrong
         pass

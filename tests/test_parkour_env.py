@@ -316,6 +316,23 @@ def test_graphed_box_write_matches_the_per_reset_write(env, monkeypatch):
     np.testing.assert_allclose(solver_boxes(), after, atol=1e-6)
 
 
+def _force_endings(env, t: int) -> None:
+    """Every 7th step two worlds time out, one of them moved to a harder tile."""
+    if t % 7 == 3:
+        env.episode_length_buf[[t % N, (t + 2) % N]] = env.max_episode_length - 1
+        env.terrain_levels[t % N] = (env.terrain_levels[t % N] + 1) % env.terrain.num_rows
+
+
+def _assert_solver_boxes_are_tiles(env) -> None:
+    """Every world's terrain boxes in the solver are those of its current tile."""
+    lay = env.sim.layout
+    local = lay.terrain_boxes - lay.shape_start
+    a = env.sim.mujoco_arrays()
+    want = [b.cpu().numpy() for b in env._terrain_boxes(torch.arange(N, device=env.device))]
+    np.testing.assert_allclose(a["geom_pos"][:, local], want[0], atol=1e-5)
+    np.testing.assert_allclose(a["geom_size"][:, local], want[1], atol=1e-5)
+
+
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="the captured 'boxes' phase needs a GPU")
 def test_graphed_box_write_on_cuda():
     """On a GPU the "boxes" phase is a replayed CUDA graph: the Warp launches of Newton's notify must be recorded in
@@ -324,18 +341,13 @@ def test_graphed_box_write_on_cuda():
     for _ in range(3):
         env.step(torch.zeros(N, env.num_actions, device=env.device))
     assert env._use_graphs and "boxes" in env._graphs                              # captured, no fallback
-    lay = env.sim.layout
-    local = lay.terrain_boxes - lay.shape_start
     moved = [1, 4]
     mask = torch.zeros(N, dtype=torch.bool, device=env.device)
     mask[moved] = True
     env.terrain_levels[moved] = (env.terrain_levels[moved] + 1) % env.terrain.num_rows
     env._reset_mask(mask)
     torch.cuda.synchronize()
-    a = env.sim.mujoco_arrays()
-    want = [b.cpu().numpy() for b in env._terrain_boxes(torch.arange(N, device=env.device))]
-    np.testing.assert_allclose(a["geom_pos"][:, local], want[0], atol=1e-5)
-    np.testing.assert_allclose(a["geom_size"][:, local], want[1], atol=1e-5)
+    _assert_solver_boxes_are_tiles(env)
 
 
 def _reset_paths_in_lockstep(device: str, steps: int = 30):
@@ -351,9 +363,7 @@ def _reset_paths_in_lockstep(device: str, steps: int = 30):
         a = 2.0 * torch.randn(N, envs[0].num_actions, device=device, generator=gen)
         outs = []
         for e in envs:
-            if t % 7 == 3:                                  # two worlds time out, one of them on a harder tile
-                e.episode_length_buf[[t % N, (t + 2) % N]] = e.max_episode_length - 1
-                e.terrain_levels[t % N] = (e.terrain_levels[t % N] + 1) % e.terrain.num_rows
+            _force_endings(e, t)
             outs.append(e.step(a))
         (o0, r0, d0, x0), (o1, r1, d1, x1) = outs
         assert torch.equal(d0, d1) and torch.equal(x0["time_outs"], x1["time_outs"])
@@ -392,13 +402,9 @@ def _reset_worlds_start_at_spawn(device: str, steps: int = 30):
 
     env = ParkourEnv(compose(reset_in_graph=True), device)
     gen = torch.Generator(device=device).manual_seed(3)
-    lay = env.sim.layout
-    local = lay.terrain_boxes - lay.shape_start
     ended = 0
     for t in range(steps):
-        if t % 7 == 3:
-            env.episode_length_buf[[t % N, (t + 2) % N]] = env.max_episode_length - 1
-            env.terrain_levels[t % N] = (env.terrain_levels[t % N] + 1) % env.terrain.num_rows
+        _force_endings(env, t)
         _, _, done, _ = env.step(2.0 * torch.randn(N, env.num_actions, device=device, generator=gen))
         if not done.any():
             continue
@@ -410,10 +416,7 @@ def _reset_worlds_start_at_spawn(device: str, steps: int = 30):
         assert torch.allclose((got * want).sum(-1).abs(), torch.ones(len(got), device=device), atol=1e-5)
         torch.testing.assert_close(sim.joint_pos[done], env.q0.expand(N, -1)[done], atol=1e-5, rtol=0)
         assert float(sim.joint_vel[done].abs().max()) == 0.0
-        boxes = env.sim.mujoco_arrays()
-        tiles = [b.cpu().numpy() for b in env._terrain_boxes(torch.arange(N, device=device))]
-        np.testing.assert_allclose(boxes["geom_pos"][:, local], tiles[0], atol=1e-5)
-        np.testing.assert_allclose(boxes["geom_size"][:, local], tiles[1], atol=1e-5)
+        _assert_solver_boxes_are_tiles(env)
     assert ended >= 8                                        # the forced time-outs and the falls of random actions
     return env
 
