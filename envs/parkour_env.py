@@ -94,6 +94,15 @@ class _Plain(dict):
         return cls({k: cls.of(v) if isinstance(v, dict) else v for k, v in c.items()})
 
 
+def _switch(value, auto: bool, key: str) -> bool:
+    """A config switch that may be true, false or "auto" (= ``auto``: here, whether the env replays CUDA graphs)."""
+    if isinstance(value, str) and value.lower() == "auto":
+        return bool(auto)
+    if isinstance(value, bool):
+        return value
+    raise ValueError(f"{key} must be true, false or auto, got {value!r}")
+
+
 class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
     def __init__(self, cfg, device: str = "cpu"):
         self.cfg = cfg
@@ -196,7 +205,7 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
         self._boxes_in_graph = self.box_terrain and bool(ec.terrain.get("boxes_in_graph", False))
         # The resets of a step as one more graph, so the step has no host sync. Dynamics DR drawn at every reset needs
         # the reset worlds' indices, so it keeps the eager path.
-        self._reset_in_graph = bool(ec.get("reset_in_graph", False)) and \
+        self._reset_in_graph = _switch(ec.get("reset_in_graph", "auto"), self._use_graphs, "env.reset_in_graph") and \
             not bool(self._dr.physical.resample_on_reset)
         self._obs = self._obs_fn()                                           # allocates the obs buffers
         self.reset()

@@ -17,7 +17,8 @@ from tests.algo_helpers import algo_cfg, make_runner, params
 
 def _runner(device="cpu", graphed=False, capture=False, seed=5, **algo_overrides):
     # desired_kl this small makes the adaptive rule lower the learning rate within the first update
-    cfg = algo_cfg("dreg", **{"gamma_reg": 0.95, "desired_kl": 1e-4, "cuda_graph_update": False, **algo_overrides})
+    cfg = algo_cfg("dreg", **{"gamma_reg": 0.95, "desired_kl": 1e-4, "cuda_graph_update": False, "cuda_graph_act": False,
+                                 **algo_overrides})
     runner = make_runner(**cfg, seed=seed, num_envs=16, device=device)
     if graphed:
         runner.alg._graphed = GraphedUpdate(runner.alg, capture=capture)

@@ -11,7 +11,7 @@ from omegaconf import OmegaConf
 from envs import morphology as M
 from envs import observations as O
 from envs import rewards as R
-from envs.parkour_env import STAT_KEYS, ParkourEnv, assign_tiles, initial_xi, temporal_xi
+from envs.parkour_env import STAT_KEYS, ParkourEnv, _switch, assign_tiles, initial_xi, temporal_xi
 
 ROOT = Path(__file__).resolve().parents[1]
 N = 6
@@ -390,6 +390,18 @@ def _reset_paths_in_lockstep(device: str, steps: int = 30):
 def test_masked_reset_matches_the_per_index_reset():
     """env.reset_in_graph on the CPU (no graph: the same masked reset, run eagerly)."""
     _reset_paths_in_lockstep("cpu")
+
+
+def test_reset_in_graph_auto_follows_the_graphs_and_rejects_other_values():
+    """env.reset_in_graph defaults to auto: on where the env replays CUDA graphs, off on the CPU (where the masked
+    reset would rewrite every world's boxes each step); true and false force it, anything else is an error."""
+    assert OmegaConf.load(Path(__file__).parents[1] / "conf/env/default.yaml").reset_in_graph \
+        == "auto"
+    assert _switch("auto", True, "k") is True and _switch("AUTO", False, "k") is False
+    assert _switch(True, False, "k") is True and _switch(False, True, "k") is False
+    for bad in ("yes", 1, None):
+        with pytest.raises(ValueError, match="k must be true, false or auto"):
+            _switch(bad, True, "k")
 
 
 def _reset_worlds_start_at_spawn(device: str, steps: int = 30):

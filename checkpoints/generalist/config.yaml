@@ -42,7 +42,7 @@ env:
   action_scale: 0.25
   clip_actions: 4.8
   cuda_graph: true
-  reset_in_graph: false
+  reset_in_graph: true
   spawn:
     height_margin: 0.03
     yaw_range: 0.0
@@ -69,7 +69,7 @@ env:
     box_apron:
     - 10.0
     - 3.0
-    boxes_in_graph: false
+    boxes_in_graph: true
   scan:
     x:
     - -0.45
@@ -213,8 +213,8 @@ algo:
   num_mini_batches: 4
   max_grad_norm: 1.0
   optimizer: adam
-  cuda_graph_update: false
-  cuda_graph_act: false
+  cuda_graph_update: true
+  cuda_graph_act: true
   actor:
     class_name: MLPModel
     hidden_dims:

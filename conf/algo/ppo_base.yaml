@@ -18,14 +18,14 @@ num_learning_epochs: 5
 num_mini_batches: 4
 max_grad_norm: 1.0
 optimizer: adam
-# CUDA graphs for the PPO side (docs/performance.md, sessions 9 and 35). Opt-in: checked against rsl-rl on the CPU
-# (eagerly, tests/test_graphed_update.py). Their first GPU run (session 35, H200) failed to capture; the sampling in
-# the captures changed since, CPU-checked only. The CUDA checks in that file are the first thing to run.
+# CUDA graphs for the PPO side (docs/performance.md, sessions 9, 35 and 36), used on CUDA only; the CPU runs rsl-rl's
+# own update and act. Checked against rsl-rl eagerly on the CPU and captured on an H200 (tests/test_graphed_update.py:
+# the same parameters, learning rate and actions). Session 36 trained iterations 3230-5999 of the generalist with them.
 # cuda_graph_update: the update's mini-batch step as one CUDA graph (parkour/algorithms/graphed_update.py), the same
-# step as rsl-rl's without host syncs; the CPU, and configurations it does not cover, use rsl-rl's PPO.update.
-cuda_graph_update: false
+# step as rsl-rl's without host syncs; configurations it does not cover use rsl-rl's PPO.update.
+cuda_graph_update: true
 # cuda_graph_act: rsl-rl's act (the rollout's policy step) replayed as a CUDA graph (parkour/algorithms/graphed_act.py).
-cuda_graph_act: false
+cuda_graph_act: true
 actor:
   class_name: MLPModel
   hidden_dims: [512, 256, 128]

@@ -6,9 +6,10 @@ clip_actions: 4.8               # EP clips a at 1.2 / action_scale
 cuda_graph: true                # on CUDA, replay the env's two static-shape phases as captured torch CUDA graphs
 # The resets of a step as a masked reset of every done world: no host sync in the step, and on CUDA one more
 # captured graph. Logs are then emitted every step (zeros with episodes_done 0 in a step where no episode ended).
-# Opt-in until measured on a GPU (tests/test_parkour_env.py: against the per-index reset on the CPU, the reset itself on
-# CUDA too; its first GPU check, session 35, found two envs' observations apart and was replaced, docs/performance.md).
-reset_in_graph: false
+# auto = on where the env replays CUDA graphs, off on the CPU (there it would write every world's boxes each step and
+# log zeros in the many steps of a small run where no episode ends). On since session 36: its CUDA test passed on an
+# H200 and, with the three other graph switches, PPO went from 306-386 k to 677 k samples/s (docs/performance.md).
+reset_in_graph: auto            # true | false | auto
 spawn:
   height_margin: 0.03           # spawn the trunk this far above its analytic standing height (per ξ)
   yaw_range: 0.0                # initial yaw ~ U(-r, r) [rad]
@@ -38,8 +39,8 @@ terrain:
   physics: boxes
   box_apron: [10.0, 3.0]        # boxes: the tile's first / last segment [m along x] and its sides [m along y] reach this far out
   # boxes + CUDA graphs: after resets, one graphed write of every world's boxes instead of an eager write per reset.
-  # Opt-in until measured on a GPU (its CUDA test passed on an H200 in session 35; no speed number yet)
-  boxes_in_graph: false
+  # Used only where the env replays CUDA graphs (the CPU keeps the eager write). CUDA test passed, H200, sessions 35-36.
+  boxes_in_graph: true
 scan:                           # EP measured points, relative to the base, yaw-rotated
   x: [-0.45, 1.2, 12]
   y: [-0.75, 0.75, 11]
