@@ -14,8 +14,10 @@ Observation groups (fresh tensors every call, rsl-rl keeps references):
   policy = [x_t (48), m_t (132), h_t (10 x 48)]             -> 660
   critic = policy + [e'_t base lin vel (3), e_t (21)]        -> 684
   e_t = [added mass, CoM offset (3), ξ - 1 (4), friction, motor strength - 1 (12)]
-extras: "time_outs" (N,) bool; "log" (on steps where episodes end): rew_<term> (episode sum / T, mean over the
-  envs done this step), terrain_level, goal_fraction, fell, diverged (physics blew up), episodes_done.
+extras: "time_outs" (N,) bool; "log" (on steps where episodes end; with env.reset_in_graph on every step): rew_<term>
+  (episode sum / T, mean over the envs done this step), goal_fraction, fell, diverged (physics blew up), and the
+  per-step terrain_level (mean over all envs) and episodes_done. parkour.jobs' runner weights the per-episode keys
+  by episodes_done when it logs an iteration (LOG_PER_STEP_KEYS), so they are means over its episodes.
 Evaluation: reset(), reset_eval_stats(), step ..., episode_stats("first"|"mean") -> STAT_KEYS + "episodes".
 The task (waypoints, rewards, terminations) is the TaskTerms mixin (envs.task_terms), the episode bookkeeping
 (statistics, log means, curriculum, new-episode buffers) the EpisodeBook mixin (envs.episodes).
@@ -104,6 +106,10 @@ def _switch(value, auto: bool, key: str) -> bool:
 
 
 class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
+    # extras["log"]: these keys are means over all robots in the step; the others are means over the episodes that
+    # ended in it, which parkour.jobs.episode_weighted_logs weights by episodes_done when an iteration is logged
+    LOG_PER_STEP_KEYS = ("terrain_level", "episodes_done")
+
     def __init__(self, cfg, device: str = "cpu"):
         self.cfg = cfg
         self._env, self._task, self._dr = _Plain.of(cfg.env), _Plain.of(cfg.task), _Plain.of(cfg.dr)

@@ -193,6 +193,33 @@ def check_compatible(ckpt: dict, path, runner: "ParkourRunner", need_critic: boo
 
 
 # ----------------------------------------------------------------------------------------------------------- runner
+def episode_weighted_logs(steps: list[dict], per_step, count_key: str = "episodes_done") -> list[dict]:
+    """One iteration's ``extras["log"]`` dicts as one, the per-episode keys averaged over episodes, not steps.
+
+    Why: rsl-rl's logger averages each key over the steps of an iteration, every step alike. The parkour env's
+    per-episode keys (rewards, falls, waypoints) are means over the episodes that ended in the step, and with
+    ``env.reset_in_graph`` a step in which none ended logs zeros. Averaged step by step they are pulled toward 0
+    whenever some steps end no episode (a few hundred robots, the start of a run). Here each step is weighted by
+    its ``count_key``, which gives the mean over every episode of the iteration; the keys in ``per_step`` (means
+    over the robots, e.g. the terrain level) keep rsl-rl's mean over steps. Logs without ``count_key`` pass as
+    they are."""
+    steps = [s for s in steps if s]
+    if not steps or any(count_key not in s for s in steps):
+        return steps
+    stack = lambda k: torch.stack([torch.as_tensor(s[k], dtype=torch.float32).reshape(()) for s in steps])  # noqa: E731
+    n = stack(count_key)
+    total = float(n.sum())  # one sync per iteration, at log time
+    out = {}
+    for k in dict.fromkeys(k for s in steps for k in s):
+        if any(k not in s for s in steps):
+            continue
+        if k in per_step or k == count_key:
+            out[k] = stack(k).mean()
+        elif total > 0:  # no episode ended in the whole iteration: nothing to average, so nothing is logged
+            out[k] = (stack(k) * n).sum() / total
+    return [out]
+
+
 class ParkourRunner(OnPolicyRunner):
     """OnPolicyRunner that embeds job metadata in every checkpoint, saves atomically (a kill mid-save never leaves
     a truncated model_<it>.pt for resume to trip on) and appends one progress line per iteration."""
@@ -219,6 +246,9 @@ class ParkourRunner(OnPolicyRunner):
         self.logger.save_model(path, self.current_learning_iteration)  # type: ignore[arg-type]
 
     def _log_and_record(self, **kw) -> None:
+        per_step = getattr(self.env, "LOG_PER_STEP_KEYS", None)
+        if per_step is not None and self.logger.writer is not None:
+            self.logger.ep_extras[:] = episode_weighted_logs(self.logger.ep_extras, per_step)
         self._log(**kw)
         buffers = self.logger.step_buffers
         mean = lambda key: float(np.mean(buffers[key])) if key in buffers and len(buffers[key]) else None  # noqa: E731
