@@ -213,7 +213,9 @@ def episode_weighted_logs(steps: list[dict], per_step, count_key: str = "episode
     for k in dict.fromkeys(k for s in steps for k in s):
         if any(k not in s for s in steps):
             continue
-        if k in per_step or k == count_key:
+        if k == count_key:
+            out[k] = n.mean()
+        elif k in per_step:
             out[k] = stack(k).mean()
         elif total > 0:  # no episode ended in the whole iteration: nothing to average, so nothing is logged
             out[k] = (stack(k) * n).sum() / total
@@ -247,7 +249,7 @@ class ParkourRunner(OnPolicyRunner):
 
     def _log_and_record(self, **kw) -> None:
         per_step = getattr(self.env, "LOG_PER_STEP_KEYS", None)
-        if per_step is not None and self.logger.writer is not None:
+        if per_step is not None:  # ep_extras stays empty where rsl-rl has no writer (other ranks)
             self.logger.ep_extras[:] = episode_weighted_logs(self.logger.ep_extras, per_step)
         self._log(**kw)
         buffers = self.logger.step_buffers

@@ -395,8 +395,7 @@ def test_masked_reset_matches_the_per_index_reset():
 def test_reset_in_graph_auto_follows_the_graphs_and_rejects_other_values():
     """env.reset_in_graph defaults to auto: on where the env replays CUDA graphs, off on the CPU (where the masked
     reset would rewrite every world's boxes each step); true and false force it, anything else is an error."""
-    assert OmegaConf.load(Path(__file__).parents[1] / "conf/env/default.yaml").reset_in_graph \
-        == "auto"
+    assert OmegaConf.load(ROOT / "conf/env/default.yaml").reset_in_graph == "auto"
     assert _switch("auto", True, "k") is True and _switch("AUTO", False, "k") is False
     assert _switch(True, False, "k") is True and _switch(False, True, "k") is False
     for bad in ("yes", 1, None):
