@@ -12,7 +12,7 @@ import torch
 from envs import terrain as T
 
 STAT_KEYS = ("return", "goals_reached", "goal_fraction", "fell", "length", "max_gap_cleared",
-             "max_platform_cleared", "obstacles_cleared", "level")
+             "max_platform_cleared", "obstacles_cleared", "level", "parked", "col")
 
 
 class EpisodeBook:
@@ -32,6 +32,8 @@ class EpisodeBook:
             "max_platform_cleared": best * (ttype == T.TYPE_ID["platform"]),
             "obstacles_cleared": passed.float().sum(-1),
             "level": lv.float(),
+            "parked": self._parked.float(),     # ended parked: a time-out in front of an obstacle
+            "col": col.float(),                 # with "level": the tile the episode ran on
         }
 
     def _end_episodes(self, dones, terminated, st):
@@ -48,13 +50,22 @@ class EpisodeBook:
         inv = 1.0 / nd.clamp(min=1.0)
         logs = [(v * d).sum() * inv / T_s for v in self.episode_sums.values()]
         logs += [self.terrain_levels.float().mean(), (vals["goal_fraction"] * d).sum() * inv,
-                 (vals["fell"] * d).sum() * inv, (self._diverged.float() * d).sum() * inv, nd]
-        self._log_vec.copy_(torch.stack(logs))
+                 (vals["fell"] * d).sum() * inv, (self._diverged.float() * d).sum() * inv,
+                 (vals["parked"] * d).sum() * inv, nd, self._parked.float().mean()]
+        # per tile type (the robots now on a tile of that type): mean level and parked fraction
+        onehot = (self.tile_type[self.terrain_levels, self.terrain_cols][:, None] == self._type_ids[None]).float()
+        per_type = torch.stack([self.terrain_levels.float(), self._parked.float()], -1).T @ onehot   # (2, K)
+        per_type = per_type / onehot.sum(0).clamp(min=1.0)
+        self._log_vec.copy_(torch.cat([torch.stack(logs), per_type.reshape(-1)]))
         if self.curriculum:
             dist = (st["pos"][:, :2] - self.env_spawn[:, :2]).norm(dim=-1)
             new = T.update_levels(self.terrain_levels, dist, self.v_cmd, T_s, self.goal_idx >= self.num_goals,
                                   self._env.curriculum, self.terrain.num_rows, rnd=self._rand_level)
             self.terrain_levels.copy_(torch.where(dones, new, self.terrain_levels))
+            p = float(self._env.curriculum.change_column)
+            if p > 0:  # a new type column now and then, keeping the level
+                self.terrain_cols.copy_(torch.where(dones & (self._rand_switch < p), self._rand_col,
+                                                    self.terrain_cols))
 
     def _begin_episodes(self, mask):
         """Masked: new episode bookkeeping for the envs in mask (tile goals, spawn point, command, zeroed buffers).
@@ -71,6 +82,9 @@ class EpisodeBook:
         self.actions.masked_fill_(m1, 0.0)
         self.last_actions.masked_fill_(m1, 0.0)
         self.max_x.copy_(torch.where(mask, spawn[:, 0], self.max_x))
+        self._progress_x.copy_(torch.where(mask, spawn[:, 0], self._progress_x))
+        self._progress_step.masked_fill_(mask, 0)
+        self._parked.masked_fill_(mask, False)
         self.ep_return.masked_fill_(mask, 0.0)
         for v in self.episode_sums.values():
             v.masked_fill_(mask, 0.0)

@@ -12,11 +12,16 @@ terrain boxes after resets (env.terrain.boxes_in_graph).
 
 Observation groups (fresh tensors every call, rsl-rl keeps references):
   policy = [x_t (48), m_t (132), h_t (10 x 48)]             -> 660
-  critic = policy + [e'_t base lin vel (3), e_t (21)]        -> 684
+  privileged = [e'_t base lin vel (3), e_t (21)]            -> 24
+  critic = policy + privileged                               -> 684
   e_t = [added mass, CoM offset (3), ξ - 1 (4), friction, motor strength - 1 (12)]
+  The actor reads runner.obs_groups.actor: [policy, privileged] is the paper's full state s_t, [policy] the
+  deployable proprioception + scan + history.
 extras: "time_outs" (N,) bool; "log" (on steps where episodes end; with env.reset_in_graph on every step): rew_<term>
-  (episode sum / T, mean over the envs done this step), goal_fraction, fell, diverged (physics blew up), and the
-  per-step terrain_level (mean over all envs) and episodes_done. parkour.jobs' runner weights the per-episode keys
+  (episode sum / T, mean over the envs done this step), goal_fraction, fell, diverged (physics blew up), parked_end
+  (the episode ended parked: see below), and the per-step means over all envs terrain_level, episodes_done, parked,
+  and per tile type present level/<type> and parked/<type>. A robot is parked when its farthest x has not grown
+  by env.parked.min_progress for env.parked.seconds while waypoints remain (it stands in front of an obstacle). parkour.jobs' runner weights the per-episode keys
   by episodes_done when it logs an iteration (LOG_PER_STEP_KEYS), so they are means over its episodes.
 Evaluation: reset(), reset_eval_stats(), step ..., episode_stats("first"|"mean") -> STAT_KEYS + "episodes".
 The task (waypoints, rewards, terminations) is the TaskTerms mixin (envs.task_terms), the episode bookkeeping
@@ -108,7 +113,7 @@ def _switch(value, auto: bool, key: str) -> bool:
 class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
     # extras["log"]: these keys are means over all robots in the step; the others are means over the episodes that
     # ended in it, which parkour.jobs.episode_weighted_logs weights by episodes_done when an iteration is logged
-    LOG_PER_STEP_KEYS = ("terrain_level", "episodes_done")
+    LOG_PER_STEP_KEYS = ("terrain_level", "episodes_done", "parked")  # + level/<type>, parked/<type> (instance)
 
     def __init__(self, cfg, device: str = "cpu"):
         self.cfg = cfg
@@ -171,6 +176,9 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
         # reward configuration
         rc = ec.rewards
         self.reward_scales = {k: float(rc.scales[k]) for k in R.TERMS}
+        unknown = sorted(set(rc.obstacle_tile_scale or {}) - set(R.TERMS))
+        if unknown:
+            raise ValueError(f"env.rewards.obstacle_tile_scale: unknown reward term(s) {unknown}; known: {R.TERMS}")
         if self.reward_scales["collision"] != 0.0 and not hasattr(self.sim, "body_contact_force"):
             raise ValueError("rewards.scales.collision != 0 needs body contact forces, which QuadrupedSim does not "
                              "expose (only foot_contact_force)")
@@ -194,12 +202,24 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
         self.max_x = z(n)
         self.ep_return = z(n)
         self._rew, self._spawn_yaw, self._rand_v, self._rand_level = z(n), z(n), z(n), torch.zeros_like(ids)
+        self._rand_col, self._rand_switch = torch.zeros_like(ids), z(n)
         self._dones = torch.zeros(n, dtype=torch.bool, device=self.device)
         self._diverged = torch.zeros(n, dtype=torch.bool, device=self.device)
         self._terminated, self._time_out, self._obs_mask = (torch.zeros_like(self._dones) for _ in range(3))
-        self._log_vec = z(len(self.episode_sums) + 5)                         # per-step means over done envs
-        self._log_keys = ["rew_" + k for k in self.episode_sums] + ["terrain_level", "goal_fraction", "fell",
-                                                                     "diverged", "episodes_done"]
+        # parked robots (module docstring) and the per-tile-type logs
+        pk = ec.parked
+        self._park_steps = int(round(float(pk.seconds) / self.dt))
+        self._park_progress = float(pk.min_progress)
+        self._progress_x, self._progress_step = z(n), torch.zeros(n, dtype=torch.long, device=self.device)
+        self._parked = torch.zeros(n, dtype=torch.bool, device=self.device)
+        self.log_types = [t for t in T.TILE_TYPES if (ter.tile_type == T.TYPE_ID[t]).any()]
+        self._type_ids = torch.tensor([T.TYPE_ID[t] for t in self.log_types], device=self.device)
+        self.LOG_PER_STEP_KEYS = type(self).LOG_PER_STEP_KEYS + tuple(
+            f"{g}/{t}" for g in ("level", "parked") for t in self.log_types)
+        self._log_keys = (["rew_" + k for k in self.episode_sums]
+                          + ["terrain_level", "goal_fraction", "fell", "diverged", "parked_end", "episodes_done",
+                             "parked"] + [f"level/{t}" for t in self.log_types] + [f"parked/{t}" for t in self.log_types])
+        self._log_vec = z(len(self._log_keys))                               # this step's log means
         H = int(ec.observations.history_len)
         self.history = z(n, H, O.PROPRIO_DIM)
         self._stats_first = {k: z(n) for k in STAT_KEYS}
@@ -415,6 +435,9 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
             self._spawn_yaw.mul_(2 * self._yaw_range).sub_(self._yaw_range)
         if self.curriculum and str(self._env.curriculum.top) == "random":
             self._rand_level.random_(0, self.terrain.num_rows, generator=self._gen)
+        if self.curriculum and float(self._env.curriculum.change_column) > 0:
+            self._rand_col.random_(0, self.terrain.num_cols, generator=self._gen)
+            torch.rand(self.num_envs, out=self._rand_switch, generator=self._gen)
 
     def _place_at_spawn(self, mask):
         """QuadrupedSim.reset_where of the worlds in mask (N,), at their spawn points (set by _begin_episodes)."""
@@ -452,8 +475,17 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
         for k, v in terms.items():
             self.episode_sums[k].add_(v)
         torch.maximum(self.max_x, st["pos"][:, 0], out=self.max_x)
+        self._update_parked()
         self._end_episodes(dones, terminated, st)
         self._begin_episodes(dones)
+
+    def _update_parked(self) -> None:
+        """Parked = no env.parked.min_progress of new farthest x for env.parked.seconds, waypoints remaining."""
+        moved = self.max_x > self._progress_x + self._park_progress
+        self._progress_x.copy_(torch.where(moved, self.max_x, self._progress_x))
+        self._progress_step.copy_(torch.where(moved, self._episode_length, self._progress_step))
+        stalled = self._episode_length - self._progress_step >= self._park_steps
+        torch.logical_and(stalled, self.goal_idx < self.num_goals, out=self._parked)
 
     def _quarantine_diverged(self) -> None:
         """Worlds whose physics blew up (non-finite or absurd state, e.g. a solver failure in a pile-up of contacts)
@@ -500,9 +532,11 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
         s = self.sim
         e_exp = O.explicit_privileged(st["lin_vel_b"], sc)
         e = O.privileged(s.added_mass, s.com_offset, s.xi, s.friction, s.motor_strength, sc)
-        critic = torch.cat([policy, e_exp, e], dim=-1)
+        privileged = torch.cat([e_exp, e], dim=-1)
+        critic = torch.cat([policy, privileged], dim=-1)
         if not hasattr(self, "_obs"):
-            return {"policy": policy, "critic": critic}
+            return {"policy": policy, "privileged": privileged, "critic": critic}
         self._obs["policy"].copy_(policy)
+        self._obs["privileged"].copy_(privileged)
         self._obs["critic"].copy_(critic)
         return self._obs

@@ -13,11 +13,15 @@ def wrap_angle(a: torch.Tensor) -> torch.Tensor:
     return torch.remainder(a + torch.pi, 2 * torch.pi) - torch.pi
 
 
-def goal_tracking(lin_vel_w: torch.Tensor, base_xy: torch.Tensor, goal_xy: torch.Tensor, v_cmd: torch.Tensor):
-    """min(<v_xy, d_hat_w>, v_cmd), d_hat_w = (p - x)/|p - x| towards the current waypoint p (paper's formula)."""
+def goal_tracking(lin_vel_w: torch.Tensor, base_xy: torch.Tensor, goal_xy: torch.Tensor, v_cmd: torch.Tensor,
+                  normalized: bool = False):
+    """min(<v_xy, d_hat_w>, v_cmd), d_hat_w = (p - x)/|p - x| towards the current waypoint p (paper's formula);
+    ``normalized``: divided by v_cmd (EP's tracking_goal_vel), so progress is worth the same at every command speed
+    (1 at v_cmd) instead of 0.3-0.8."""
     d = goal_xy - base_xy
     d_hat = d / d.norm(dim=-1, keepdim=True).clamp(min=1e-5)
-    return torch.minimum((lin_vel_w[:, :2] * d_hat).sum(-1), v_cmd)
+    r = torch.minimum((lin_vel_w[:, :2] * d_hat).sum(-1), v_cmd)
+    return r / v_cmd.clamp(min=1e-3) if normalized else r
 
 
 def clearance(foot_contact: torch.Tensor, foot_on_edge: torch.Tensor):

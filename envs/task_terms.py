@@ -9,6 +9,7 @@ from __future__ import annotations
 import torch
 
 from envs import rewards as R
+from envs import terrain as T
 
 
 class TaskTerms:
@@ -37,7 +38,8 @@ class TaskTerms:
         rc = self._env.rewards
         s, dt = self.sim, self.dt
         fn = {
-            "goal_tracking": lambda: R.goal_tracking(st["lin_vel_w"], st["pos"][:, :2], st["goal_xy"], self.v_cmd),
+            "goal_tracking": lambda: R.goal_tracking(st["lin_vel_w"], st["pos"][:, :2], st["goal_xy"], self.v_cmd,
+                                                     bool(rc.goal_tracking_normalized)),
             "clearance": lambda: R.clearance(st["contact"], self.sampler.on_edge(s.foot_pos[..., :2]))
             * (self.terrain_levels > int(rc.clearance_above_level)).float(),
             "yaw_tracking": lambda: R.yaw_tracking(st["yaw"], st["target_yaw"]),
@@ -54,6 +56,11 @@ class TaskTerms:
             "feet_stumble": lambda: R.feet_stumble(st["foot_force"], float(rc.stumble_ratio)),
         }
         raw = {k: fn[k]() for k in self.episode_sums}
+        if rc.obstacle_tile_scale:  # EP: no orientation term and half the v_z term off its flat tiles
+            on_obstacles = self.tile_type[self.terrain_levels, self.terrain_cols] != T.TYPE_ID["flat"]
+            for k, f in rc.obstacle_tile_scale.items():
+                if k in raw:
+                    raw[k] = torch.where(on_obstacles, raw[k] * float(f), raw[k])
         w = R.weighted_terms(raw, self.reward_scales, dt)
         return R.total(w, bool(rc.only_positive), self.num_envs, self.device), w
 

@@ -17,8 +17,11 @@ of x alone, piecewise constant: a few segments [x0, x1) at height `top`, with th
 midpoints as the heightfield's edges. The physics can then give each robot its own tile as a handful of boxes (one per
 segment, from a floor below the map up to `top`; the first and last segment, and the width, extended by `box_apron`)
 instead of the one heightfield of the whole map: closed-form contacts against a few boxes instead of a GJK loop over
-heightfield prisms (docs/performance.md). The roughness noise has no place in boxes, so that mode has none; its
-edges are the segment boundaries where the height jumps by more than `edge_threshold`.
+heightfield prisms (docs/performance.md). Its edges are the segment boundaries where the height jumps by more than
+`edge_threshold`. With ``box_exact`` the segments are the obstacles as drawn (a 0.83 m gap is 0.83 m wide), not
+their snapped cells, and so is the obstacle metadata. The heightfield's vertex noise has no place in boxes; instead
+``box_roughness`` splits the flat ground between obstacles into pieces of random length, each raised or lowered by
+up to the tile's amplitude (steps of a few centimetres that a shuffling gait trips over, as EP's noise does).
 
 Edges (clearance reward, paper: "M returns 1 if p_i is within 5 cm of an edge"): the heightfield is linear between
 vertices, so a jump > `edge_threshold` between neighbouring vertices of the noise-free field is a ramp over that one
@@ -127,11 +130,13 @@ def generate(env_terrain_cfg, task_cfg, seed: int | None = None) -> Terrain:
 
     def block(x, length, z):
         # set vertex columns [ca, cb) of the current tile's rows to z for an obstacle drawn at world x, its length
-        # snapped to whole cells (so a width / length ladder stays monotone on the grid); returns its built edges
+        # snapped to whole cells (so a width / length ladder stays monotone on the grid); returns its built edges,
+        # or with box_exact the drawn ones (the boxes are built from `feats`, not from the grid)
         ca = vertex(x)
         cb = ca + cells(length)
         base[ys, ca:cb] = z
-        return edge_x(ca), edge_x(cb)
+        feats.append((x, x + length, z))
+        return (x, x + length) if exact else (edge_x(ca), edge_x(cb))
 
     tl, tw, bc = cells(L), cells(W), cells(border)
     nx, ny = R * tl + 2 * bc + 1, C * tw + 2 * bc + 1
@@ -157,9 +162,13 @@ def generate(env_terrain_cfg, task_cfg, seed: int | None = None) -> Terrain:
     rough = tc["roughness"]
     vres = float(tc["vertical_resolution"])
     params = task_cfg["params"]
+    # the heightfield physics stands on the snapped cells, so its metadata stays snapped whatever box_exact says
+    exact = tc.get("physics", "boxes") == "boxes" and bool(tc.get("box_exact", False))
+    tile_feats = {}
 
     for i in range(R):
         for j in range(C):
+            feats = tile_feats[i, j] = []                          # (x0, x1, z) as drawn, in painting order
             kind = types[j]
             tile_type[i, j] = TYPE_ID[kind]
             x0, y0 = i * L, j * W
@@ -216,7 +225,8 @@ def generate(env_terrain_cfg, task_cfg, seed: int | None = None) -> Terrain:
                     ca = vertex(s0 + slot / 2)                     # riser at mid-slot, tread to the slot end
                     level = level + h if up else level - h
                     base[ys, ca: c0 + tl] = level                  # later risers overwrite the rest of the tile
-                    xa, xb = edge_x(ca), s0 + slot
+                    feats.append((s0 + slot / 2, x0 + L, level))
+                    xa, xb = (s0 + slot / 2 if exact else edge_x(ca)), s0 + slot
                     gx, v = s0 + slot * 0.75, h
                 else:  # pragma: no cover
                     raise ValueError(kind)
@@ -230,7 +240,13 @@ def generate(env_terrain_cfg, task_cfg, seed: int | None = None) -> Terrain:
     threshold = float(tc["edge_threshold"])
     ramp_x, ramp_y = edge_ramps(base, threshold)                      # noise-free: roughness makes no edges
     apron = tc.get("box_apron", (10.0, 3.0))
-    profile, profile_y = tile_profiles(base, R, C, bc, tl, tw, origin[0], res, L, W, apron)
+    if exact:
+        rough_rng = np.random.default_rng([int(tc["seed"]) if seed is None else seed, 1])  # obstacles draw as without
+        runs = {k: exact_runs(f, k[0] * L, L, start, tc.get("box_roughness"), rough_rng, vres)
+                for k, f in tile_feats.items()}
+        profile, profile_y = pack_profiles(runs, R, C, L, W, apron)
+    else:
+        profile, profile_y = tile_profiles(base, R, C, bc, tl, tw, origin[0], res, L, W, apron)
     return Terrain(heights=heights, ramp_x=ramp_x, ramp_y=ramp_y, edge_width=float(tc["edge_width"]),
                    origin_xy=origin, resolution=res, num_rows=R, num_cols=C,
                    tile_length=L, tile_width=W, tile_type=tile_type, difficulty=difficulty, goals=goals,
@@ -243,7 +259,6 @@ def tile_profiles(base, R, C, bc, tl, tw, origin_x, res, L, W, apron):
     """(profile (R, C, S, 3), profile_y (R, C, 2)) of the noise-free field ``base`` (module docstring). A run of
     equal vertices [ca, cb) spans x from the ramp midpoint before ca to the one before cb, as the heightfield's edges;
     the first and last run of a tile reach ``apron[0]`` beyond it, and its boxes ``apron[1]`` beyond its sides."""
-    ax, ay = float(apron[0]), float(apron[1])
     runs = {}
     for i in range(R):
         for j in range(C):
@@ -252,8 +267,52 @@ def tile_profiles(base, R, C, bc, tl, tw, origin_x, res, L, W, apron):
             ends = np.r_[starts[1:], tl]
             x0 = origin_x + (bc + i * tl + starts - 0.5) * res
             x1 = origin_x + (bc + i * tl + ends - 0.5) * res
-            x0[0], x1[-1] = i * L - ax, (i + 1) * L + ax
             runs[i, j] = np.stack([x0, x1, row[starts]], -1)
+    return pack_profiles(runs, R, C, L, W, apron)
+
+
+def exact_runs(feats, x0, L, start, roughness, rng, vres: float) -> np.ndarray:
+    """(k, 3) runs [x0, x1, top] of one tile [x0, x0 + L) from its obstacles as drawn (``feats``: (xa, xb, z) painted
+    in order over flat ground at 0; a step's paint reaches the tile's end). ``roughness`` (None / enabled false: none):
+    the ground the obstacles left, after the start platform, split into pieces of length U(piece) each at
+    U(-a, a), a ~ U(amplitude) per tile, quantised to ``vertical_resolution``."""
+    cuts = sorted({x0, x0 + L, *[v for xa, xb, _ in feats for v in (xa, xb) if x0 < v < x0 + L]})
+    mids = np.array([(a + b) / 2 for a, b in zip(cuts[:-1], cuts[1:])])
+    top, ground = np.zeros(len(mids)), np.ones(len(mids), bool)
+    for xa, xb, z in feats:                                         # later paint wins (a stair's risers)
+        on = (mids >= xa) & (mids < xb)
+        top[on], ground[on] = z, False
+    runs = [[a, b, t, g] for a, b, t, g in zip(cuts[:-1], cuts[1:], top, ground)]
+    if roughness is not None and bool(roughness.get("enabled", True)):
+        amp = rng.uniform(*[float(v) for v in roughness["amplitude"]])
+        lo, hi = (float(v) for v in roughness["piece"])
+        rough = []
+        for a, b, t, g in runs:
+            a0 = max(a, x0 + start) if g else b                      # the start platform stays flat (spawn, run-up)
+            if a0 > a:
+                rough.append([a, a0, t, g])
+            while a0 < b - 1e-9:
+                b0 = min(b, a0 + rng.uniform(lo, hi))
+                if b - b0 < lo:                                      # no sliver at the end: the last piece takes it
+                    b0 = b
+                rough.append([a0, b0, t + np.round(rng.uniform(-amp, amp) / vres) * vres, g])
+                a0 = b0
+        runs = rough
+    merged = []
+    for a, b, t, _ in runs:
+        if merged and abs(merged[-1][2] - t) < 1e-12:
+            merged[-1][1] = b
+        else:
+            merged.append([a, b, t])
+    return np.array(merged)
+
+
+def pack_profiles(runs: dict, R, C, L, W, apron):
+    """(profile (R, C, S, 3), profile_y (R, C, 2)) from each tile's runs (k, 3): its first and last run reach
+    ``apron[0]`` beyond the tile, its boxes ``apron[1]`` beyond its sides; NaN-padded to the longest tile."""
+    ax, ay = float(apron[0]), float(apron[1])
+    for (i, _), r in runs.items():
+        r[0, 0], r[-1, 1] = i * L - ax, (i + 1) * L + ax
     S = max(len(r) for r in runs.values())
     profile = np.full((R, C, S, 3), np.nan)
     profile_y = np.zeros((R, C, 2))

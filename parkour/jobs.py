@@ -157,6 +157,17 @@ def precheck_algo(ckpt: dict, path, cfg: DictConfig) -> None:
                        f"(pass algo={algo})")
 
 
+def adopt_checkpoint_layout(cfg: DictConfig, ckpt: dict) -> DictConfig:
+    """cfg with the observation groups each network of ``ckpt`` was trained on (its infos), where they differ: a
+    policy trained on another actor input (e.g. [policy] alone) loads under today's defaults."""
+    groups = (ckpt.get("infos") or {}).get("obs_groups")
+    if not groups or OmegaConf.to_container(cfg.runner.obs_groups) == groups:
+        return cfg
+    out = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
+    out.runner.obs_groups = groups
+    return out  # type: ignore[return-value]
+
+
 def check_compatible(ckpt: dict, path, runner: "ParkourRunner", need_critic: bool = True) -> None:
     """Raise JobError unless the checkpoint's networks fit this job's runner (same algo, obs sizes, layout)."""
     info = ckpt.get("infos") or {}
@@ -251,6 +262,9 @@ class ParkourRunner(OnPolicyRunner):
         per_step = getattr(self.env, "LOG_PER_STEP_KEYS", None)
         if per_step is not None:  # ep_extras stays empty where rsl-rl has no writer (other ranks)
             self.logger.ep_extras[:] = episode_weighted_logs(self.logger.ep_extras, per_step)
+        # the iteration's episode means (rsl-rl clears ep_extras in log): rewards per term, falls, levels per type
+        episode = {k: float(torch.as_tensor(v, dtype=torch.float32).mean())
+                   for k, v in (self.logger.ep_extras[0].items() if len(self.logger.ep_extras) == 1 else ())}
         self._log(**kw)
         buffers = self.logger.step_buffers
         mean = lambda key: float(np.mean(buffers[key])) if key in buffers and len(buffers[key]) else None  # noqa: E731
@@ -263,14 +277,17 @@ class ParkourRunner(OnPolicyRunner):
             "learn_s": kw["learn_time"],
             **{f"loss/{k}": float(v) for k, v in kw["loss_dict"].items()},
             **{k: float(v) for k, v in kw["stats_dict"].items()},
+            **{f"episode/{k}": v for k, v in episode.items()},
         }
         self.progress.append(row)
         if self.logger.log_dir is not None:
             with open(Path(self.logger.log_dir) / "progress.jsonl", "a") as f:
                 f.write(json.dumps(row) + "\n")
         r = "n/a" if row["mean_reward"] is None else f"{row['mean_reward']:.3f}"
+        levels = " ".join(f"{k[6:]} {v:.1f}" for k, v in episode.items() if k.startswith("level/"))
+        where = f" | levels {levels} | parked {episode['parked']:.0%}" if levels and "parked" in episode else ""
         print(f"[{self.job}] it {kw['it'] + 1}/{kw['total_it']} episode reward {r} "
-              f"collect {kw['collect_time']:.2f}s learn {kw['learn_time']:.2f}s", flush=True)
+              f"collect {kw['collect_time']:.2f}s learn {kw['learn_time']:.2f}s{where}", flush=True)
 
 
 class ScalarsJsonlWriter(LogWriter):
@@ -316,7 +333,7 @@ def build_runner(env, cfg: DictConfig, log_dir: Path | None) -> ParkourRunner:
 def inference_policy(env, cfg: DictConfig, ckpt: dict, path):
     """The deterministic actor of a read checkpoint (``path`` for error messages) on env's device; the critic and
     optimizer are not loaded. ``policy(obs, stochastic_output=True)`` samples from its Gaussian instead."""
-    runner = build_runner(env, cfg, None)
+    runner = build_runner(env, adopt_checkpoint_layout(cfg, ckpt), None)
     check_compatible(ckpt, path, runner, need_critic=False)
     runner.alg.load(ckpt, {"actor": True, "critic": False, "optimizer": False, "iteration": False}, strict=True)
     return runner.get_inference_policy(device=str(env.device))
@@ -387,13 +404,15 @@ def train(cfg: DictConfig, run_dir: Path, init_checkpoint: str | None = None, ov
     init = read_checkpoint(init_checkpoint) if init_checkpoint and resume_from is None else None
     if init is not None:
         precheck_algo(init, init_checkpoint, cfg)
+    ckpt = read_checkpoint(resume_from) if resume_from is not None else init
+    if ckpt is not None:
+        cfg = adopt_checkpoint_layout(cfg, ckpt)
 
     configure_torch(cfg)
     seed_everything(int(cfg.seed))
     env = build_env(cfg) if env is None else env
     runner = build_runner(env, cfg, run_dir if main else None)  # no log dir: no writer, no checkpoints
     if resume_from is not None:
-        ckpt = read_checkpoint(resume_from)
         check_compatible(ckpt, resume_from, runner)
         # A shipped checkpoint (parkour.ship) drops the optimizer state to stay small: resuming from one continues
         # the iteration count and curriculum with a fresh Adam (the adaptive learning rate re-settles in a few

@@ -26,6 +26,7 @@ def algo_cfg(name: str, **overrides) -> dict:
         algo[k] = v
     runner = OmegaConf.to_container(cfg.runner, resolve=True)
     runner["num_steps_per_env"] = 6
+    runner["obs_groups"] = {"actor": ["policy"], "critic": ["critic"]}   # the point mass has no privileged group
     return {"algo": algo, "runner": runner}
 
 

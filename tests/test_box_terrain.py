@@ -14,6 +14,7 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
+from tests.conf import group
 from envs import morphology as morph
 from envs import terrain as T
 from envs.sim import QuadrupedSim
@@ -23,15 +24,25 @@ from tests.test_sim import hold
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def parkour_terrain(rows=3, cols=5):
-    env = OmegaConf.merge(OmegaConf.load(ROOT / "conf/env/default.yaml"),
-                          {"terrain": {"num_rows": rows, "num_cols": cols, "border": 1.0}})
+def parkour_terrain(rows=3, cols=5, **terrain):
+    env = OmegaConf.merge(group("env/default"),
+                          {"terrain": {"num_rows": rows, "num_cols": cols, "border": 1.0, **terrain}})
     return T.generate(env.terrain, OmegaConf.load(ROOT / "conf/task/parkour.yaml").terrain)
 
 
 @pytest.fixture(scope="module")
 def ter():
     return parkour_terrain()
+
+
+@pytest.fixture(scope="module")
+def snapped():
+    return parkour_terrain(box_exact=False)
+
+
+def runs_of(ter, i, j):
+    p = ter.profile[i, j]
+    return p[~np.isnan(p[:, 0])]
 
 
 def sampler_on_every_tile(ter, floor=-2.0):
@@ -42,9 +53,11 @@ def sampler_on_every_tile(ter, floor=-2.0):
     return s, lv, col
 
 
-def test_profile_is_the_noise_free_heightfield_of_its_tile(ter):
-    """On each tile's centre line, at every vertex more than a cell from a profile boundary, the profile's height is
-    the heightfield's up to its roughness; the edges lie at the built obstacle edges (obstacle_x)."""
+def test_profile_is_the_noise_free_heightfield_of_its_tile(snapped):
+    """box_exact false: on each tile's centre line, at every vertex more than a cell from a profile boundary, the
+    profile's height is the heightfield's up to its roughness; the edges lie at the built obstacle edges
+    (obstacle_x)."""
+    ter = snapped
     s, lv, col = sampler_on_every_tile(ter)
     rough = 0.02 + 1e-5
     L, W, res = ter.tile_length, ter.tile_width, ter.resolution
@@ -60,13 +73,70 @@ def test_profile_is_the_noise_free_heightfield_of_its_tile(ter):
         want = np.array([ter.height_at(a, b) for a, b in zip(x, y)])
         assert np.abs(got - want).max() <= rough, (i, j, T.TILE_TYPES[ter.tile_type[i, j]])
         kind = T.TILE_TYPES[ter.tile_type[i, j]]
-        if kind in ("gap", "platform"):                                        # boundaries: the obstacles' edges
-            np.testing.assert_allclose(np.sort(bounds), np.sort(ter.obstacle_x[i, j].reshape(-1)), atol=1e-6)
+        if kind in ("gap", "platform"):   # boundaries: the obstacles' edges (a gap under half a cell snaps to none)
+            ox = ter.obstacle_x[i, j]
+            ox = ox[ox[:, 1] > ox[:, 0] + 1e-9]
+            np.testing.assert_allclose(np.sort(bounds), np.sort(ox.reshape(-1)), atol=1e-6)
         # edges: the heightfield's x-ramps on the tile's centre row, inside the tile
         r = int(round((y[0] - ter.origin_xy[1]) / res))
         ramps = ter.origin_xy[0] + (np.flatnonzero(ter.ramp_x[r]) + 0.5) * res
         ramps = ramps[(ramps > i * L) & (ramps < (i + 1) * L)]
         np.testing.assert_allclose(np.sort(prof[:-1, 1][ter.profile_edge[i, j]]), np.sort(ramps), atol=1e-6)
+
+
+def test_exact_obstacles_are_as_drawn_and_snapped_ones_are_not(ter, snapped):
+    """box_exact: every gap is as wide and every platform as high as its level draws it (the task's lerp), its
+    boxes span obstacle_x; the snapped terrain of the same seed rounds the gaps to the 0.1 m cells."""
+    p = OmegaConf.load(ROOT / "conf/task/parkour.yaml").terrain.params
+    seen = set()
+    for i in range(ter.num_rows):
+        for j in range(ter.num_cols):
+            kind, d = T.TILE_TYPES[ter.tile_type[i, j]], ter.difficulty[i, j]
+            r = runs_of(ter, i, j)
+            if kind == "gap":
+                want = T._lerp(p.gap.width, d)                                 # (k,) one width per obstacle
+                holes = r[r[:, 2] < 0]
+                np.testing.assert_allclose(holes[:, 1] - holes[:, 0], want, atol=1e-9)
+                np.testing.assert_allclose(holes[:, :2], ter.obstacle_x[i, j], atol=1e-9)
+                np.testing.assert_allclose(ter.obstacle_value[i, j], want, atol=1e-9)
+                gaps = snapped.obstacle_value[i, j]
+                assert np.allclose(np.round(gaps / 0.1) * 0.1, gaps, atol=1e-6)   # whole cells
+                seen.add(kind)
+            elif kind == "platform":
+                tops = r[r[:, 2] > 0]
+                np.testing.assert_allclose(tops[:, 2], T._lerp(p.platform.height, d), atol=1e-9)
+                np.testing.assert_allclose(tops[:, :2], ter.obstacle_x[i, j], atol=1e-9)
+                seen.add(kind)
+    assert seen == {"gap", "platform"}
+    assert not np.allclose(ter.obstacle_value, snapped.obstacle_value)
+    # the heightfield physics stands on the cells: its metadata stays snapped with box_exact on
+    hf = parkour_terrain(physics="heightfield")
+    np.testing.assert_array_equal(hf.obstacle_value, snapped.obstacle_value)
+
+
+def test_box_roughness_raises_the_ground_between_obstacles_only():
+    """box_roughness: the flat ground after the start platform becomes pieces within +-amplitude (quantised), the
+    obstacles keep their place and size (the same seed draws them), and the start platform stays flat."""
+    amp = 0.03
+    flat = parkour_terrain()
+    rough = parkour_terrain(box_roughness={"enabled": True, "amplitude": [amp, amp], "piece": [0.4, 0.8]})
+    np.testing.assert_array_equal(rough.obstacle_x, flat.obstacle_x)
+    np.testing.assert_array_equal(rough.obstacle_value, flat.obstacle_value)
+    start = float(group("env/default").terrain.start_platform)
+    moved = 0
+    for i in range(flat.num_rows):
+        for j in range(flat.num_cols):
+            r0, r1 = runs_of(flat, i, j), runs_of(rough, i, j)
+            assert len(r1) > len(r0)
+            x = np.linspace(i * flat.tile_length + 0.01, (i + 1) * flat.tile_length - 0.01, 2000)
+            h0 = r0[np.searchsorted(r0[:, 1], x, side="right"), 2]
+            h1 = r1[np.searchsorted(r1[:, 1], x, side="right"), 2]
+            dz = h1 - h0
+            assert np.abs(dz).max() <= amp + 1e-9
+            np.testing.assert_allclose(np.round(dz / 0.005) * 0.005, dz, atol=1e-9)
+            assert (dz[x < i * flat.tile_length + start] == 0).all()             # spawn and run-up
+            moved += int((dz != 0).sum())
+    assert moved > 0
 
 
 def test_profile_sampler_edges_floor_and_scan(ter):

@@ -56,7 +56,9 @@ def test_pretrain_writes_run_dir(pretrained):
     assert [r["it"] for r in rows] == [0, 1] and rows[0]["Algo/gamma_reg"] == 0.97
     # exported JIT policy == the checkpoint's actor (normalizer included)
     jit = torch.jit.load(str(run / "exported" / "policy.pt"))
-    x = torch.randn(3, ckpt["infos"]["obs_dims"]["policy"])
+    info = ckpt["infos"]
+    assert info["obs_groups"]["actor"] == ["policy", "privileged"]             # the paper's full state s_t
+    x = torch.randn(3, sum(info["obs_dims"][g] for g in info["obs_groups"]["actor"]))
     assert jit(x).shape == (3, 12)
 
 

@@ -8,6 +8,7 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
+from tests.conf import group
 from envs import morphology as M
 from envs import observations as O
 from envs import rewards as R
@@ -18,7 +19,7 @@ N = 6
 
 
 def compose(task="parkour", dr="spatial", **env_over):
-    load = lambda p: OmegaConf.load(ROOT / "conf" / f"{p}.yaml")  # noqa: E731
+    load = lambda p: group(p)  # noqa: E731
     cfg = OmegaConf.create({"env": load("env/default"), "task": load(f"task/{task}"), "sim": load("sim/default"),
                             "morphology": load("morphology/default"), "dr": load(f"dr/{dr}"), "seed": 0})
     small = {"num_envs": N, "terrain": {"num_rows": 3, "num_cols": 2, "border": 1.0}}
@@ -395,7 +396,7 @@ def test_masked_reset_matches_the_per_index_reset():
 def test_reset_in_graph_auto_follows_the_graphs_and_rejects_other_values():
     """env.reset_in_graph defaults to auto: on where the env replays CUDA graphs, off on the CPU (where the masked
     reset would rewrite every world's boxes each step); true and false force it, anything else is an error."""
-    assert OmegaConf.load(ROOT / "conf/env/default.yaml").reset_in_graph == "auto"
+    assert group("env/default").reset_in_graph == "auto"
     assert _switch("auto", True, "k") is True and _switch("AUTO", False, "k") is False
     assert _switch(True, False, "k") is True and _switch(False, True, "k") is False
     for bad in ("yes", 1, None):

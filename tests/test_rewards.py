@@ -8,6 +8,7 @@ from omegaconf import OmegaConf
 
 from pathlib import Path
 
+from tests.conf import group
 from envs import observations as O
 from envs import rewards as R
 
@@ -98,7 +99,7 @@ def test_collision_and_stumble():
 
 
 def test_weights_times_dt_and_positive_clip():
-    scales = OmegaConf.load(ROOT / "conf/env/default.yaml").rewards.scales
+    scales = group("env/default", ["rewards=paper"]).rewards.scales
     raw = {"goal_tracking": t(0.5, 0.0), "torque_penalty": t(100.0, 100.0), "collision": t(9.0, 9.0)}
     w = R.weighted_terms(raw, scales, 0.02)
     assert "collision" not in w                       # weight 0 by default: off
@@ -110,7 +111,7 @@ def test_weights_times_dt_and_positive_clip():
 
 
 def test_paper_weights_in_config():
-    s = OmegaConf.load(ROOT / "conf/env/default.yaml").rewards.scales
+    s = group("env/default", ["rewards=paper"]).rewards.scales
     paper = {"goal_tracking": 1.5, "clearance": -1.0, "yaw_tracking": 0.5, "lin_vel_z": -1.0, "ang_vel_xy": -0.05,
              "action_rate": -0.1, "hip_position": -0.5, "joint_acceleration": -2.5e-7, "joint_cosmetic": -0.04,
              "torque_change": -1e-7, "torque_penalty": -1e-5, "orientation": -1.0}

@@ -7,14 +7,16 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
+from tests.conf import group
 from envs import terrain as T
 
 ROOT = Path(__file__).resolve().parents[1]
-SMALL = {"terrain": {"num_rows": 3, "num_cols": 2, "border": 1.0}}
+# the heightfield grid and its metadata as built (box_exact: the box terrain draws obstacles off the grid)
+SMALL = {"terrain": {"num_rows": 3, "num_cols": 2, "border": 1.0, "box_exact": False}}
 
 
 def env_cfg(**over):
-    return OmegaConf.merge(OmegaConf.load(ROOT / "conf/env/default.yaml"), SMALL, over)
+    return OmegaConf.merge(group("env/default"), SMALL, over)
 
 
 def task_cfg(name):

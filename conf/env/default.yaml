@@ -1,4 +1,7 @@
 # Parkour environment (envs/parkour_env.py). Figures follow Extreme Parkour (EP, Cheng et al. 2023) unless noted.
+defaults:
+  - rewards: extreme_parkour    # env/rewards=paper: the paper's 12-term table as printed (conf/env/rewards/)
+  - _self_
 num_envs: 6144                  # paper Sec. III-A: N = 6144 robots (a GPU figure: CPU runs pass env.num_envs=64)
 episode_length_s: 20.0          # 1000 policy steps at 50 Hz
 action_scale: 0.25              # joint target = q_default + 0.25 a
@@ -38,6 +41,15 @@ terrain:
   # hurdles and steps span the tile's width), the roughness left out (envs/terrain.py, docs/performance.md).
   physics: boxes
   box_apron: [10.0, 3.0]        # boxes: the tile's first / last segment [m along x] and its sides [m along y] reach this far out
+  # boxes: obstacles exactly as drawn (a 0.83 m gap is 0.83 m wide); false: snapped to the heightfield's cells
+  box_exact: true
+  # boxes: the ground between obstacles as pieces of random height (the heightfield's `roughness` has no boxes);
+  # about twice the boxes per robot. Off: EP's noise is for foot clearance, which the curriculum's small first
+  # obstacles teach too, and a GPU ablation decides.
+  box_roughness:
+    enabled: false
+    amplitude: [0.01, 0.03]     # per tile a ~ U(amplitude); each piece at U(-a, a) [m]
+    piece: [0.4, 0.8]           # piece length U [m]
   # boxes + CUDA graphs: after resets, one graphed write of every world's boxes instead of an eager write per reset.
   # Used only where the env replays CUDA graphs (the CPU keeps the eager write). CUDA test passed, H200, sessions 35-36.
   boxes_in_graph: true
@@ -52,10 +64,14 @@ commands:
   v_cmd: [0.3, 0.8]             # m/s, one per episode (task may override)
 curriculum:
   enabled: true
-  max_init_level: 5             # initial level ~ U{0..5}
+  max_init_level: 2             # initial level ~ U{0..2} (EP 5: its level 0 is harder than ours)
   promote: 0.8                  # up if distance > 0.8 v_cmd T (or every goal reached)
   demote: 0.4                   # down if distance < 0.4 v_cmd T
   top: saturate                 # beyond the top level: saturate | random (EP)
+  change_column: 0.0            # at each episode end, the chance of a new random type column (level kept); EP: 0
+parked:                         # diagnostics: a robot is parked when its farthest x has not grown by min_progress
+  seconds: 3.0                  # for this long while waypoints remain (logged as parked, parked/<type>)
+  min_progress: 0.2             # m
 termination:
   max_roll: 1.5
   max_pitch: 1.5
@@ -75,23 +91,3 @@ observations:
     xi: 1.0                     # privileged ξ enters as (ξ - 1) * scale
     friction: 1.0
     motor_strength: 1.0         # as (m - 1) * scale
-rewards:
-  only_positive: true           # EP clips the summed step reward at 0
-  clearance_above_level: 3      # EP: the feet-edge term is active only on terrain levels > 3
-  stumble_ratio: 4.0            # EP feet_stumble: |F_xy| > 4 |F_z|
-  collision_threshold: 0.1      # N (needs body contact forces from the sim)
-  scales:                       # paper's Appendix table (= EP); multiplied by dt = 0.02
-    goal_tracking: 1.5
-    clearance: -1.0
-    yaw_tracking: 0.5
-    lin_vel_z: -1.0
-    ang_vel_xy: -0.05
-    action_rate: -0.1
-    hip_position: -0.5
-    joint_acceleration: -2.5e-7
-    joint_cosmetic: -0.04
-    torque_change: -1.0e-7
-    torque_penalty: -1.0e-5
-    orientation: -1.0
-    collision: 0.0              # EP -10, not in the paper's table
-    feet_stumble: 0.0           # EP -1, not in the paper's table

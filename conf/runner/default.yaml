@@ -7,7 +7,11 @@ check_for_nan: true
 logger: tensorboard
 torch_compile_mode: null
 obs_groups:                    # asymmetric actor-critic: the env's obs groups per network
-  actor: [policy]
+  # The paper's policy pi(a_t | s_t) reads the whole state: x_t, m_t, h_t and the privileged e'_t (base velocity)
+  # and e_t (mass, CoM, ξ, friction, motor strength), as EP's first-phase policy does: a design-conditioned
+  # generalist (Online-PCODP) must know its legs. [policy] alone: proprioception, scan and history (deployable).
+  # A job that loads a checkpoint reads the actor's groups from it (parkour.jobs.adopt_checkpoint_layout).
+  actor: [policy, privileged]
   critic: [critic]
 export:
   jit: true                    # exported/policy.pt
