@@ -5,7 +5,7 @@ with a tensor std, which calls ``.item()`` in torch 2.11), ``torch.cuda.graph.__
 undoes two things. The current stream stays torch's capture stream, which is not ordered with the legacy default
 stream that Warp's launches share, so an eager fallback would race the simulation. And the device's default
 generator stays in capture mode, so every later random op raises "Offset increment outside graph capture
-encountered unexpectedly" (measured on an H200 in session 35, docs/performance.md). ``capture`` undoes both and
+encountered unexpectedly" (seen on an H200 with torch 2.11). ``capture`` undoes both and
 returns the error, with the op that broke the capture (the masked original) in its message.
 """
 
@@ -51,5 +51,5 @@ def _release_generator(device: torch.device) -> None:
     gen = torch.cuda.default_generators[index]
     try:
         gen.graphsafe_set_state(gen.clone_state())
-    except RuntimeError:  # torch refused the swap: the eager fallback's first random op will raise, not run wrong
+    except RuntimeError:  # torch rejected the swap: the eager fallback's first random op will raise, not run wrong
         pass

@@ -3,7 +3,8 @@ per-step log means and the terrain curriculum; where one begins, its tile, goals
 zeroed per-episode buffers. Both are masked by a (N,) bool (static shapes), so they run inside ParkourEnv's captured
 "post" graph; a mixin, as they update the env's persistent buffers in place.
 
-Evaluation: reset_eval_stats(), step ..., episode_stats("first"|"mean") -> STAT_KEYS + "episodes".
+Evaluation: reset_eval_stats(), step ..., episode_stats("first"|"mean") -> STAT_KEYS, rew_<term> (the episode's
+sum of each weighted reward term / episode_length_s, as logged) and "episodes".
 """
 from __future__ import annotations
 
@@ -34,6 +35,7 @@ class EpisodeBook:
             "level": lv.float(),
             "parked": self._parked.float(),     # ended parked: a time-out in front of an obstacle
             "col": col.float(),                 # with "level": the tile the episode ran on
+            **{"rew_" + k: v / float(self._env.episode_length_s) for k, v in self.episode_sums.items()},
         }
 
     def _end_episodes(self, dones, terminated, st):

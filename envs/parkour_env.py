@@ -222,8 +222,9 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
         self._log_vec = z(len(self._log_keys))                               # this step's log means
         H = int(ec.observations.history_len)
         self.history = z(n, H, O.PROPRIO_DIM)
-        self._stats_first = {k: z(n) for k in STAT_KEYS}
-        self._stats_sum = {k: z(n) for k in STAT_KEYS}
+        stat_keys = STAT_KEYS + tuple("rew_" + k for k in self.episode_sums)   # + each reward term per second
+        self._stats_first = {k: z(n) for k in stat_keys}
+        self._stats_sum = {k: z(n) for k in stat_keys}
         self._stats_count = torch.zeros(n, dtype=torch.long, device=self.device)
         self.extras = {}
         self._graphs = {}

@@ -38,10 +38,10 @@ warnings.filterwarnings("ignore", message="MuJoCo dependency version mismatch", 
 def mute_solver_limit_warnings(mjw_model) -> None:
     """Stop MuJoCo-Warp printing "(linesearch) iterations limit reached" from inside its kernels.
 
-    With a deliberately small solver budget (MuJoCo Playground's quadrupeds run 1 iteration / 5 line-search
+    With deliberately few solver iterations (MuJoCo Playground's quadrupeds run 1 iteration / 5 line-search
     iterations) nearly every world hits the limit on every substep, and the device-side printf then dominates the
-    step: on the H200 at 6144 robots, 1/5 ran at 124 k env-steps/s against 480 k at 10/10 while printing 2.6 M
-    lines (session 6, docs/performance.md). MuJoCo-Warp still records the overflow bits per world; only the print
+    step: on an H200 at 6144 robots (heightfield terrain), 1/5 ran at 124 k env-steps/s against 480 k at 10/10 while
+    printing 2.6 M lines (docs/performance.md). MuJoCo-Warp still records the overflow bits per world; only the print
     goes. The mask is a compile-time constant of the solver kernels, so set it before the first step.
     """
     from mujoco_warp import OverflowType

@@ -79,6 +79,43 @@ def finetune(cfg: DictConfig, xi, checkpoint: str | None, run_dir: Path, overrid
     return jobs.train(cfg, Path(run_dir), checkpoint, overrides=overrides, env=_reuse(env, xi_arr))
 
 
+def per_type(stats: dict, env) -> dict:
+    """Evaluation statistics per tile type (gap, platform, ...) of the episodes in ``stats`` (episode_stats of
+    ``env``). An episode attempts the obstacles of its tile in order: each one it got past is a success, and the
+    one it stopped at (fell there, or timed out in front of it) a failure, so a time-out counts against the
+    policy. Outcomes: fell, parked (timed out standing in front of an obstacle, env.parked), timed_out (the rest
+    that ended before the last waypoint); reward terms per second (rew_<term>)."""
+    from envs import terrain as T
+
+    lv, col = stats["level"].round().long(), stats["col"].round().long()
+    kind = env.tile_type[lv, col].cpu()
+    k_obs = int(env.tile_value.shape[-1])
+    cleared = stats["obstacles_cleared"].cpu().double()
+    fell, parked = stats["fell"].cpu() > 0.5, stats["parked"].cpu() > 0.5
+    done = stats["goal_fraction"].cpu() >= 1.0 - 1e-6
+    out = {}
+    for name in T.TILE_TYPES:
+        m = kind == T.TYPE_ID[name]
+        if not bool(m.any()):
+            continue
+        c = cleared[m]
+        attempts = c + (c < k_obs).double()
+        mean = lambda v: float(v[m].double().mean())  # noqa: E731
+        out[name] = {
+            "episodes": int(m.sum()),
+            "mean_level": mean(stats["level"].cpu()),
+            "mean_return": mean(stats["return"].cpu()),
+            "obstacles_cleared": float(c.mean()),
+            "success_per_attempt": float(c.sum() / attempts.sum().clamp(min=1.0)),
+            "fell": mean(fell),
+            "parked": mean(parked & ~fell),
+            "timed_out": mean(~fell & ~parked & ~done),
+            "goal_fraction": mean(stats["goal_fraction"].cpu()),
+            "reward_per_s": {k[4:]: mean(v.cpu()) for k, v in stats.items() if k.startswith("rew_")},
+        }
+    return out
+
+
 def _stats_summary(stats: dict, n: int) -> dict:
     ret = stats["return"].double().cpu().numpy()
     fell = stats["fell"].cpu().numpy() > 0.5
@@ -148,6 +185,7 @@ def evaluate(cfg: DictConfig, xi, checkpoint: str, out_json: Path | None = None,
         raise JobError(f"evaluation: {int((~finished).sum())} of {n} robots did not finish an episode in "
                        f"{max_steps} steps (raise evaluate.max_steps)")
     out = _stats_summary(stats, n)
+    out["per_type"] = per_type(stats, env)
     out.update({
         "xi": [float(v) for v in xi_arr],
         "checkpoint": str(checkpoint),

@@ -95,6 +95,9 @@ def test_ladder_rates_counts_attempts_per_rung():
     assert (rows[0.9]["tiles"], rows[0.9]["reached"], rows[0.9]["cleared"]) == (1, 1, 0)  # 2nd copy never reached
     strict = {r["value"]: r for r in S.ladder_rates(vals, cleared, fell, timeout_is_failure=True)}
     assert (strict[0.3]["reached"], strict[0.3]["rate"]) == (2, 0.5)
+    assert (rows[0.2]["fell"], rows[0.3]["timed_out"], rows[0.3]["parked"]) == (1, 1, 0)
+    parked = {r["value"]: r for r in S.ladder_rates(vals, cleared, fell, True, parked=np.array([0, 0, 1, 0, 0]))}
+    assert (parked[0.3]["parked"], parked[0.3]["timed_out"], parked[0.3]["reached"]) == (1, 0, 2)
     ladder = S.ladder_rates(vals, cleared, fell)
     assert S.best_cleared(ladder, 0.8, 1) == 0.7          # 0.7: 1/1; 0.9: 0/1
     assert S.best_cleared(ladder, 0.8, 2) == 0.1          # 0.2 is 2/3 < 80 %; 0.3 and 0.7 have too few attempts

@@ -40,6 +40,7 @@ def test_obs_groups_and_privileged_contents(env):
     assert obs["policy"].shape == (N, dp)
     assert obs["critic"].shape == (N, dp + O.EXPLICIT_PRIV_DIM + O.PRIV_DIM)
     assert torch.equal(obs["critic"][:, :dp], obs["policy"])
+    assert torch.equal(obs["critic"][:, dp:], obs["privileged"])              # the actor's [policy, privileged]
     e = obs["critic"][:, dp + O.EXPLICIT_PRIV_DIM:]
     s = env.sim
     # e_t = [added mass, CoM (3), xi - 1 (4), friction, motor strength - 1 (12)] with unit scales

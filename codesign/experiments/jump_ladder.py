@@ -1,14 +1,15 @@
 """``python -m codesign.experiments.jump_ladder --checkpoint PATH --xi 1 1 1 1 --xi 0.8 0.8 1.3 1.3``
 
-The jump ladder (paper Tab. IV, issue 6): per morphology ξ, the widest gap (task=long_jump) and the highest platform
+The jump ladder (paper Tab. IV): per morphology ξ, the widest gap (task=long_jump) and the highest platform
 (task=high_jump) the policy clears in >= 80 % of its attempts, plus mean return and goals reached on each task.
 
 ``--attempts`` robots (env.num_envs) of that ξ each run one deterministic episode (parkour.api.evaluate) on fixed
 tiles spread over every difficulty level (the curriculum is off, conf/experiments/jump_ladder.yaml). The tasks'
 tiles are ladders: obstacle k of level i has difficulty (i + k/n_obs)/(rows-1), so every obstacle value (gap width,
 platform height; the env's tile_value metadata) is a rung. An episode attempts a rung when it got past every
-obstacle before it (the env's per-episode obstacles_cleared) and then cleared it or fell; a time-out before it is
-no attempt unless timeout_is_failure. A rung is cleared when cleared/attempted >= threshold with at least
+obstacle before it (the env's per-episode obstacles_cleared) and then cleared it, fell, or timed out in front of it
+(timeout_is_failure, the default; false: a time-out is no attempt). Each rung also counts its failures by kind:
+fell, parked (stood in front of it) and other time-outs. A rung is cleared when cleared/attempted >= threshold with at least
 min_attempts attempts; the reported value is the highest such rung (0 if none). Written to --out-dir: ladder.md,
 ladder.json and rungs.csv (every rung's counts). Trailing key=value arguments are Hydra overrides of
 conf/evaluate.yaml.
@@ -29,9 +30,9 @@ SUMMARY_KEYS = ("mean_return", "stderr", "goals_reached", "goal_fraction", "fall
                 "obstacles_cleared", "farthest_gap", "highest_platform", "episodes")
 
 
-def episode_ladder(env, kind: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(values (E, K), cleared (E,), fell (E,)) of every robot's first finished episode since the last
-    reset_eval_stats(): the obstacle values of its tile (0 where the tile is of another type than ``kind``)."""
+def episode_ladder(env, kind: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(values (E, K), cleared (E,), fell (E,), parked (E,)) of every robot's first finished episode since the
+    last reset_eval_stats(): the obstacle values of its tile (0 where the tile is of another type than ``kind``)."""
     from envs import terrain as T
 
     st = env.episode_stats(reduce="first")
@@ -40,7 +41,8 @@ def episode_ladder(env, kind: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     vals = env.tile_value[lv, col]
     same = env.tile_type[lv, col] == T.TYPE_ID[kind]
     vals = vals * same[:, None]
-    return vals.cpu().numpy(), st["obstacles_cleared"].round().cpu().numpy(), st["fell"].cpu().numpy() > 0.5
+    return (vals.cpu().numpy(), st["obstacles_cleared"].round().cpu().numpy(), st["fell"].cpu().numpy() > 0.5,
+            st["parked"].cpu().numpy() > 0.5)
 
 
 def evaluate_task(checkpoint: str, xis: np.ndarray, task: str, kind: str, overrides: list[str], attempts: int,
@@ -58,9 +60,9 @@ def evaluate_task(checkpoint: str, xis: np.ndarray, task: str, kind: str, overri
     for xi in xis:
         snap.restore(env)
         ev = policies.evaluate(cfg, xi, checkpoint, env=env)
-        vals, cleared, fell = episode_ladder(env, kind)
+        vals, cleared, fell, parked = episode_ladder(env, kind)
         rungs = S.ladder_rates(vals, cleared, fell, bool(settings["timeout_is_failure"]),
-                               int(settings["value_decimals"]))
+                               int(settings["value_decimals"]), parked=parked)
         thr, nmin = float(settings["threshold"]), int(settings["min_attempts"])
         res = {"task": task, "kind": kind, "xi": [float(v) for v in xi], "attempts": int(env.num_envs),
                "best": S.best_cleared(rungs, thr, nmin, "rate"),
@@ -104,10 +106,12 @@ def run(checkpoint: str, xis: np.ndarray, attempts: int, overrides: list[str], o
     table = markdown(results, settings, attempts, checkpoint)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "ladder.md").write_text(table)
-    rows = [[t, *r["xi"], g["value"], g["tiles"], g["reached"], g["cleared"], g["rate"], g["rate_tile"]]
+    rows = [[t, *r["xi"], g["value"], g["tiles"], g["reached"], g["cleared"], g["fell"], g["parked"],
+             g["timed_out"], g["rate"], g["rate_tile"]]
             for t, rs in results.items() for r in rs for g in r["rungs"]]
     C.write_csv(out_dir / "rungs.csv", ["task", "xi0", "xi1", "xi2", "xi3", "value_m", "tiles", "attempted",
-                                        "cleared", "rate", "rate_from_tile_start"], rows)
+                                        "cleared", "fell", "parked", "timed_out", "rate", "rate_from_tile_start"],
+                rows)
     doc = {"checkpoint": str(checkpoint), "attempts": attempts, "overrides": list(overrides),
            "settings": {k: settings[k] for k in ("threshold", "min_attempts", "timeout_is_failure", "overrides")},
            "results": results}

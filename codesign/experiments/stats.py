@@ -86,7 +86,7 @@ def convergence_iteration(its, values, final: float, frac: float, window: int):
 
 # ----------------------------------------------------------------------------------------------------- jump ladder
 def ladder_rates(values: np.ndarray, cleared: np.ndarray, fell: np.ndarray, timeout_is_failure: bool = False,
-                 decimals: int = 3) -> list[dict]:
+                 decimals: int = 3, parked: np.ndarray | None = None) -> list[dict]:
     """Success rate per obstacle value of a ladder of obstacles: every obstacle an episode meets is one attempt.
 
     values (E, K): the obstacle values (gap width / platform height) of each episode's tile, in the order the robot
@@ -103,14 +103,18 @@ def ladder_rates(values: np.ndarray, cleared: np.ndarray, fell: np.ndarray, time
       rate      cleared / reached       (success per attempt at v)
       rate_tile episodes past every copy of v / tiles  (success from the start of the tile: includes the easier
                 obstacles before)
+      fell, parked, timed_out  the failed attempts at v by how the episode ended: a fall, a time-out standing in
+                front of it (``parked`` (E,), the env's parked flag; None: counted as timed_out), another time-out
+                (the last two count in ``reached`` only with timeout_is_failure)
     Returns one dict per value, increasing.
     """
     vals = np.round(np.asarray(values, dtype=np.float64), decimals)
     cl = np.asarray(cleared).astype(np.int64).ravel()
     fl = np.asarray(fell).astype(bool).ravel()
     E, K = vals.shape
-    if cl.shape != (E,) or fl.shape != (E,):
-        raise ValueError(f"cleared and fell must have shape ({E},), got {cl.shape} and {fl.shape}")
+    pk = np.zeros(E, bool) if parked is None else np.asarray(parked).astype(bool).ravel()
+    if cl.shape != (E,) or fl.shape != (E,) or pk.shape != (E,):
+        raise ValueError(f"cleared, fell and parked must have shape ({E},), got {cl.shape}, {fl.shape}, {pk.shape}")
     rows = {}
     for e in range(E):
         last = {}                                          # value -> index of its last copy in this tile
@@ -120,12 +124,13 @@ def ladder_rates(values: np.ndarray, cleared: np.ndarray, fell: np.ndarray, time
                 continue
             last[float(v)] = k
             r = rows.setdefault(float(v), {"value": float(v), "tiles": 0, "reached": 0, "cleared": 0,
-                                           "tiles_cleared": 0})
+                                           "tiles_cleared": 0, "fell": 0, "parked": 0, "timed_out": 0})
             if cl[e] >= k + 1:                             # got past this obstacle
                 r["cleared"] += 1
                 r["reached"] += 1
-            elif cl[e] == k and (fl[e] or timeout_is_failure):  # got to it and failed there
-                r["reached"] += 1
+            elif cl[e] == k:                               # stopped at it
+                r["fell" if fl[e] else "parked" if pk[e] else "timed_out"] += 1
+                r["reached"] += int(fl[e] or timeout_is_failure)
         for v, k in last.items():
             rows[v]["tiles"] += 1
             rows[v]["tiles_cleared"] += int(cl[e] >= k + 1)

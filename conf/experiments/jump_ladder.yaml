@@ -1,10 +1,10 @@
 # python -m codesign.experiments.jump_ladder: the widest gap (task=long_jump) and highest platform (task=high_jump)
-# a policy clears in >= 80 % of its attempts, per morphology ξ (paper Tab. IV, issue 6).
+# a policy clears in >= 80 % of its attempts, per morphology ξ (paper Tab. IV).
 job: evaluate
 tasks:                        # task -> the tile type whose obstacles form the ladder
   long_jump: gap
   high_jump: platform
-default_xi:                   # morphologies evaluated when no --xi is given (issue 6: nominal + a few)
+default_xi:                   # morphologies evaluated when no --xi is given: the nominal robot and three others
   - [1.0, 1.0, 1.0, 1.0]      # nominal
   - [1.0, 1.0, 1.3, 1.3]      # long hind legs
   - [0.8, 0.8, 1.3, 1.3]      # short front, long hind (the paper's long-jump optimum shape)
@@ -12,8 +12,8 @@ default_xi:                   # morphologies evaluated when no --xi is given (is
 attempts: 256                 # robots = attempts; each robot's first episode is one attempt
 threshold: 0.8                # "cleared" = success rate >= 80 %
 min_attempts: 5               # a rung with fewer attempts than this is reported but never counts as cleared
-timeout_is_failure: false     # an episode that timed out after clearing k obstacles: false -> it never attempted
-                              #   obstacle k+1 (ran out of time); true -> a failure at obstacle k+1
+timeout_is_failure: true      # an episode that timed out after clearing k obstacles: a failure at obstacle k+1
+                              #   (a policy that stands in front of an obstacle fails it); false: no attempt
 value_decimals: 3             # obstacle values (m) are grouped after rounding to this many decimals
 overrides:                    # before the command line's
   - env.curriculum.enabled=false   # fixed tiles spread over every level: every rung of the ladder gets attempts

@@ -4,7 +4,7 @@ defaults:
   - extreme_parkour
   - _self_
 goal_tracking_normalized: false
-obstacle_tile_scale: {}
+obstacle_tile_scale: null     # every term on every tile
 scales:
   collision: 0.0
   feet_stumble: 0.0

@@ -1,0 +1,159 @@
+"""``python -m parkour.diagnose CHECKPOINT [key=value ...]``: what a policy does, per tile type (conf/diagnose.yaml).
+
+Prints (and writes to diagnose.json) two tables: the curriculum the policy's training left, from the robots saved
+in the checkpoint (their level per tile type: a type stuck at level 0 is a type the policy never learnt), and an
+evaluation of one deterministic episode per robot on fixed tiles: obstacles cleared, the success rate per attempted
+obstacle, how the episodes ended (fell, parked in front of an obstacle, other time-outs) and the reward terms per
+second. Runs on the CPU; bad input is one line and exit 2, as for the other jobs.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import OmegaConf
+
+from parkour import api, jobs
+
+USAGE = "usage: python -m parkour.diagnose CHECKPOINT [key=value ...]   (overrides of conf/diagnose.yaml)"
+TILE_MODES = ("spread", "training", "level")
+
+
+def place(tile_type: np.ndarray, n: int, mode: str, level: int, types, saved: dict | None, seed: int):
+    """(levels, cols) of n robots on a terrain of tile types (R, C) per ``mode`` (conf/diagnose.yaml)."""
+    from envs import terrain as T
+
+    R, C = tile_type.shape
+    names = [T.TILE_TYPES[t] for t in sorted(set(tile_type[0].tolist()))]
+    if types:
+        unknown = sorted(set(types) - set(names))
+        if unknown:
+            raise jobs.JobError(f"diagnose.types: {unknown} not on this task's terrain (it has {names})")
+        names = [t for t in names if t in types]
+    if mode == "training":
+        if not saved:
+            raise jobs.JobError("diagnose.tiles=training: the checkpoint holds no curriculum state")
+        lv, col = np.asarray(saved["terrain_levels"]), np.asarray(saved["terrain_cols"])
+        if lv.max() >= R or col.max() >= C:
+            raise jobs.JobError("diagnose.tiles=training: the checkpoint's terrain is larger than this task's")
+        keep = np.isin(tile_type[lv, col], [T.TYPE_ID[t] for t in names])
+        pick = np.random.default_rng(seed).choice(np.flatnonzero(keep), size=n, replace=keep.sum() < n)
+        return lv[pick], col[pick]
+    if not 0 <= level < R:
+        raise jobs.JobError(f"diagnose.level={level}: the terrain has levels 0..{R - 1}")
+    lv, col = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    for r in range(n):
+        t = names[r % len(names)]
+        q = r // len(names)
+        cols = np.flatnonzero(tile_type[0] == T.TYPE_ID[t])
+        lv[r] = q % R if mode == "spread" else level
+        col[r] = cols[(q // R if mode == "spread" else q) % len(cols)]
+    return lv, col
+
+
+def training_curriculum(ckpt: dict, tile_type: np.ndarray) -> dict:
+    """Per tile type: the checkpoint's saved robots, their mean level and the count per level."""
+    from envs import terrain as T
+
+    st = ckpt.get("env_state") or {}
+    if "terrain_levels" not in st:
+        return {}
+    lv, col = np.asarray(st["terrain_levels"]), np.asarray(st["terrain_cols"])
+    if lv.max() >= tile_type.shape[0] or col.max() >= tile_type.shape[1]:
+        return {}
+    kind = tile_type[lv, col]
+    out = {}
+    for t in sorted(set(kind.tolist())):
+        m = kind == t
+        out[T.TILE_TYPES[t]] = {"robots": int(m.sum()), "mean_level": float(lv[m].mean()),
+                                "per_level": np.bincount(lv[m], minlength=tile_type.shape[0]).tolist()}
+    return out
+
+
+def report(doc: dict) -> str:
+    lines = [f"checkpoint {doc['checkpoint']}: iteration {doc['iteration']}, algo {doc['algo']}, "
+             f"actor observes {doc['actor_obs']}"]
+    if doc["training_curriculum"]:
+        lines.append("training curriculum (the checkpoint's robots): type, robots, mean level, robots per level")
+        for t, r in doc["training_curriculum"].items():
+            lines.append(f"  {t:<9}{r['robots']:>6}{r['mean_level']:>7.2f}   {r['per_level']}")
+    ev = doc["evaluation"]
+    lines.append(f"evaluation: {ev['num_envs']} robots, ξ={ev['xi']}, tiles={doc['tiles']}, one episode each "
+                 f"({ev['steps']} steps): mean return {ev['mean_return']:.3f}")
+    lines.append(f"  {'type':<9}{'robots':>7}{'level':>7}{'cleared':>9}{'success':>9}{'fell':>7}{'parked':>8}"
+                 f"{'t-out':>7}{'return':>8}")
+    for t, r in ev["per_type"].items():
+        lines.append(f"  {t:<9}{r['episodes']:>7}{r['mean_level']:>7.2f}{r['obstacles_cleared']:>9.2f}"
+                     f"{r['success_per_attempt']:>9.0%}{r['fell']:>7.0%}{r['parked']:>8.0%}{r['timed_out']:>7.0%}"
+                     f"{r['mean_return']:>8.2f}")
+    terms = {}
+    for r in ev["per_type"].values():
+        for k, v in r["reward_per_s"].items():
+            terms[k] = terms.get(k, 0.0) + v * r["episodes"] / ev["num_envs"]
+    lines.append("  reward per second: " + ", ".join(f"{k} {v:+.3f}" for k, v in terms.items()))
+    return "\n".join(lines)
+
+
+def diagnose(cfg, checkpoint: str) -> dict:
+    """The diagnosis (module docstring) of ``checkpoint`` under the composed conf/diagnose.yaml ``cfg``."""
+    ckpt = jobs.read_checkpoint(checkpoint)
+    jobs.precheck_algo(ckpt, checkpoint, cfg)
+    mode = str(cfg.diagnose.tiles)
+    if mode not in TILE_MODES:
+        raise jobs.JobError(f"diagnose.tiles={mode!r}: expected one of {', '.join(TILE_MODES)}")
+    xi = jobs.validate_morphology(jobs.with_xi(cfg, cfg.morphology.xi), required=True)
+    jobs.configure_torch(cfg)
+    jobs.seed_everything(int(cfg.seed))
+    env = jobs.build_env(jobs.with_xi(cfg, xi))
+    tile_type = env.tile_type.cpu().numpy()
+    types = OmegaConf.to_container(cfg.diagnose.types) if cfg.diagnose.types is not None else None
+    lv, col = place(tile_type, env.num_envs, mode, int(cfg.diagnose.level), types, ckpt.get("env_state"),
+                    int(cfg.seed))
+    env.load_curriculum_state({"terrain_levels": torch.as_tensor(lv), "terrain_cols": torch.as_tensor(col)})
+    ev = api.evaluate(cfg, xi, checkpoint, env=env)
+    ev.pop("returns", None)
+    info = ckpt.get("infos") or {}
+    doc = {"checkpoint": str(checkpoint), "iteration": ckpt.get("iter"), "algo": info.get("algo"),
+           "actor_obs": (info.get("obs_groups") or {}).get("actor", ["policy"]), "tiles": mode,
+           "training_curriculum": training_curriculum(ckpt, tile_type), "evaluation": ev}
+    return doc
+
+
+def _write(path: Path, doc: dict) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(doc, indent=1))
+    tmp.replace(path)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else list(argv)
+    if any(a in ("-h", "--help") for a in args) or not args or "=" in args[0]:
+        print(USAGE, file=sys.stderr if not any(a in ("-h", "--help") for a in args) else sys.stdout)
+        return 0 if any(a in ("-h", "--help") for a in args) else 2
+    from envs.morphology import MorphologyError
+
+    checkpoint, overrides = args[0], args[1:]
+    try:
+        cfg, run_dir = jobs.compose_job("diagnose", overrides)
+        target = Path(cfg.diagnose.out_json) if cfg.diagnose.out_json else run_dir / "diagnose.json"
+        jobs.claim_run_dir(run_dir, resume=False)
+        if target.exists():
+            raise jobs.JobError(f"diagnose.out_json={target} exists: name a new file")
+        doc = diagnose(cfg, checkpoint)
+        _write(target, doc)
+    except (jobs.JobError, MorphologyError) as e:
+        print(f"diagnose: error: {jobs.one_line(e)}", file=sys.stderr)
+        return 2
+    print(report(doc))
+    print(f"[diagnose] wrote {target}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
