@@ -7,7 +7,7 @@ Phases: physics (QuadrupedSim.step), obs/rewards/resets (rest of the env step), 
 PPO update (returns + epochs). Each phase is bracketed by a device synchronisation, which stalls the host's
 launching behind the device; so "ppo_steps_per_s" and "s_per_iter" time the same iterations again without those
 syncs, as training runs them, and "s_per_iter_phased" is the wall time of the split iterations. --profile then runs one more
-iteration under torch.profiler and prints the GPU kernels that took the most device time (Warp's, launched from
+iteration under torch.profiler and prints the GPU kernels that took the most GPU time (Warp's, launched from
 its CUDA graphs, included). Not a test.
 """
 

@@ -48,7 +48,8 @@ def main() -> int:
     base, out = Path(sys.argv[1]), Path(sys.argv[2])
     info = distributed.rank_info()
     cfg = api._job_cfg(api.load_config("pretrain", ["experiment=smoke", "runner.export.jit=false",
-                                                   "runner.export.onnx=false", *sys.argv[3:]]),
+                                                   "runner.export.onnx=false", "runner.obs_groups.actor=[policy]",
+                                                   *sys.argv[3:]]),   # the point mass has no privileged group
                        "pretrain")
     with open_dict(cfg):  # distributed.configure demands cuda:LOCAL_RANK; on CPU: only the per-rank seed
         cfg.seed = distributed.rank_seed(cfg.seed, info)

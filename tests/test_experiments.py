@@ -292,7 +292,7 @@ def test_cli_argument_errors(tmp_path):
 
 
 def test_plotted_curve_breaks_where_iterations_are_missing():
-    # a log that lost iterations 3-5 (machine reclaimed before they were copied back) must not be bridged by a line
+    # a log that lost iterations 3-5 (rows lost before they were copied back) must not be bridged by a line
     x, y = curves.break_at_gaps([0, 1, 2, 6, 7], [1.0, 2.0, 3.0, 7.0, 8.0])
     assert np.isnan(x[3]) and np.isnan(y[3])
     assert np.array_equal(x[~np.isnan(x)], [0, 1, 2, 6, 7]) and np.array_equal(y[~np.isnan(y)], [1, 2, 3, 7, 8])

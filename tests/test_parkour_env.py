@@ -442,7 +442,7 @@ def test_masked_reset_puts_done_worlds_at_their_spawn():
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="the captured 'reset' phase needs a GPU")
 def test_captured_reset_puts_done_worlds_at_their_spawn_on_cuda():
     """On a GPU the "reset" phase is a replayed CUDA graph (no fallback: a host sync in it would fail the capture).
-    The lockstep comparison with the per-index reset above is CPU only: on an H200 (session 35) two envs' observations
+    The lockstep comparison with the per-index reset above is CPU only: on an H200 two envs' observations
     differed in 70 of 3960 elements, by up to 0.033, after 30 steps of random actions whose rewards and dones had
     matched; this checks what a replay must get right instead."""
     env = _reset_worlds_start_at_spawn("cuda:0")

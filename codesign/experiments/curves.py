@@ -133,7 +133,7 @@ def summarize(labels, curves, last_k: int, frac: float, window: int, pairs, seco
 
 
 def break_at_gaps(its, *series) -> tuple[np.ndarray, ...]:
-    """its and each series with a NaN inserted wherever iterations are missing (a log lost to a reclaimed machine),
+    """its and each series with a NaN inserted wherever iterations are missing (e.g. a log whose last rows were lost),
     so a plotted line stops there instead of drawing a straight segment across the gap."""
     its = np.asarray(its, dtype=np.float64)
     at = np.flatnonzero(np.diff(its) > 1) + 1

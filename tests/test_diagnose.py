@@ -1,0 +1,69 @@
+"""parkour.diagnose: robots placed per tile type as asked, and the report of a real (shipped) checkpoint."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from envs import terrain as T
+from parkour import diagnose as D
+from parkour.jobs import JobError
+
+ROOT = Path(__file__).resolve().parents[1]
+GENERALIST = ROOT / "checkpoints" / "generalist" / "model.pt"
+# 4 levels x 5 columns: gap, platform, hurdle, step, flat
+TILES = np.tile(np.array([T.TYPE_ID[t] for t in ("gap", "platform", "hurdle", "step", "flat")]), (4, 1))
+
+
+def test_spread_puts_as_many_robots_on_each_type_over_every_level():
+    lv, col = D.place(TILES, 40, "spread", 0, None, None, 0)
+    kind = TILES[lv, col]
+    assert np.bincount(kind, minlength=5).tolist() == [8] * 5
+    for t in range(5):
+        assert sorted(set(lv[kind == t].tolist())) == [0, 1, 2, 3]
+
+
+def test_level_and_types_select_the_tiles():
+    lv, col = D.place(TILES, 12, "level", 2, ["platform", "step"], None, 0)
+    assert (lv == 2).all() and set(TILES[lv, col].tolist()) == {T.TYPE_ID["platform"], T.TYPE_ID["step"]}
+    with pytest.raises(JobError, match="stairs"):
+        D.place(TILES, 4, "level", 0, ["stairs"], None, 0)
+    with pytest.raises(JobError, match="levels 0..3"):
+        D.place(TILES, 4, "level", 4, None, None, 0)
+
+
+def test_training_samples_the_saved_robots_tiles():
+    saved = {"terrain_levels": np.array([3, 3, 1, 0]), "terrain_cols": np.array([0, 0, 1, 4])}
+    lv, col = D.place(TILES, 50, "training", 0, ["gap", "platform"], saved, 0)
+    assert set(zip(lv.tolist(), col.tolist())) == {(3, 0), (1, 1)}
+    with pytest.raises(JobError, match="no curriculum state"):
+        D.place(TILES, 4, "training", 0, None, None, 0)
+
+
+def _run(*args):
+    return subprocess.run([sys.executable, "-m", "parkour.diagnose", *map(str, args)], capture_output=True, text=True,
+                          cwd=ROOT, timeout=600)
+
+
+def test_bad_input_is_one_line_and_exit_2(tmp_path):
+    r = _run(tmp_path / "missing.pt", f"hydra.run.dir={tmp_path / 'run'}")
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and "checkpoint not found" in r.stderr
+    r = _run(GENERALIST, "diagnose.tiles=everywhere", f"hydra.run.dir={tmp_path / 'run2'}")
+    assert r.returncode == 2 and "diagnose.tiles" in r.stderr
+
+
+def test_diagnose_reports_every_tile_type_of_the_shipped_generalist(tmp_path):
+    r = _run(GENERALIST, "env.num_envs=5", "env.episode_length_s=0.3", "torch_threads=1", f"hydra.run.dir={tmp_path}")
+    assert r.returncode == 0, r.stderr[-2000:]
+    doc = json.loads((tmp_path / "diagnose.json").read_text())
+    per = doc["evaluation"]["per_type"]
+    assert sorted(per) == sorted(T.TILE_TYPES) and all(v["episodes"] == 1 for v in per.values())
+    # the checkpoint's own curriculum: 6144 robots, none of its platform robots above level 0
+    cur = doc["training_curriculum"]
+    assert sum(v["robots"] for v in cur.values()) == 6144
+    assert "training curriculum" in r.stdout and "platform" in r.stdout
