@@ -7,7 +7,7 @@ ARGS    ?=
 TORCH   ?= torch==2.13.0
 NGPUS   ?= 2
 
-.PHONY: install test test-fast demo pretrain pretrain-multigpu finetune evaluate codesign heatmap offline report bench stand clean
+.PHONY: install test test-fast demo play diagnose pretrain pretrain-multigpu finetune evaluate codesign heatmap offline report bench stand clean
 
 install: $(STAMP)
 
@@ -17,6 +17,10 @@ $(STAMP): pyproject.toml
 	$(VPY) -m pip install -q --upgrade pip
 	$(VPY) -m pip install -q "$(TORCH)"
 	$(VPY) -m pip install -q -e ".[dev]"
+	@# parkour.play renders offscreen through EGL (Mesa's software renderer on a machine without a GPU)
+	@dpkg -s libegl1 libegl-mesa0 libgl1-mesa-dri >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
+	  apt-get install -y -q libegl1 libegl-mesa0 libgl1-mesa-dri >/dev/null; } || \
+	  echo "note: install libegl1 libegl-mesa0 libgl1-mesa-dri for parkour.play (offscreen rendering)"
 	touch $(STAMP)
 
 test: install
@@ -40,6 +44,14 @@ finetune: install
 
 evaluate: install
 	$(VPY) -m parkour.evaluate $(ARGS)
+
+# Watch a policy: video, GIF and snapshot strip of a few robots side by side (conf/play.yaml).
+play: install
+	$(VPY) -m parkour.play $(ARGS)
+
+# What a checkpoint does per tile type (conf/diagnose.yaml): make diagnose ARGS="checkpoints/generalist/model.pt"
+diagnose: install
+	$(VPY) -m parkour.diagnose $(ARGS)
 
 codesign: install
 	$(VPY) -m codesign.run $(ARGS)

@@ -1,0 +1,28 @@
+# python -m parkour.play checkpoint=PATH [task=long_jump] ["play.xi=[[1,1,1,1],[0.8,0.8,1.3,1.3]]"]: a few robots
+# run deterministically side by side on one tile; writes play.mp4, play.gif, a strip of snapshots (paper Fig. 7)
+# and frames.json to the run dir. Rendered offscreen by MuJoCo (EGL; MUJOCO_GL=osmesa for OSMesa), no display.
+defaults:
+  - evaluate
+  - _self_
+
+job: play
+env:
+  num_envs: 1                 # set to the number of robots (play.xi)
+  curriculum:
+    enabled: false            # the robots stay on the tile they start on
+play:
+  xi: null                    # robots side by side, one ξ each ([[...], [...]]); null: morphology.xi or nominal
+  tile_type: null             # gap | platform | hurdle | step | flat; null: the task's first column
+  level: 4                    # terrain level (difficulty) of that tile
+  seconds: 8.0                # simulated time recorded
+  fps: 25
+  width: 640
+  height: 360
+  spacing: 1.0                # m between neighbouring robots in the picture
+  camera: {distance: 3.0, azimuth: 75.0, elevation: -12.0, smooth: 0.9}   # from the side, a little behind
+  snapshot_every_s: 0.5       # the strip: one picture per this many seconds
+  snapshot_columns: 8
+  gif_width: 320              # the GIF is scaled to this width, every second frame (small, for docs)
+hydra:
+  run:
+    dir: runs/play/${now:%Y-%m-%d_%H-%M-%S}

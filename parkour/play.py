@@ -1,0 +1,177 @@
+"""``python -m parkour.play checkpoint=PATH [key=value ...]``: watch a policy (conf/play.yaml).
+
+One robot per ξ of ``play.xi`` (or ``morphology.xi``, or the nominal robot) runs the checkpoint's deterministic
+policy on the same tile (``play.tile_type`` at ``play.level``), each in its own world of one simulation, drawn side
+by side by envs.render from a chase camera. Written to the run dir: play.mp4, play.gif (small, for docs), strip.png
+(a picture every ``play.snapshot_every_s``, paper Fig. 7) and frames.json (time, trunk positions, episode ends).
+Bad input, and a machine without an offscreen renderer, are one line and exit 2.
+"""
+
+from __future__ import annotations
+
+import envs.render as render  # noqa: I001  (first: it selects MuJoCo's offscreen backend before MuJoCo is imported)
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import OmegaConf
+
+from parkour import jobs
+
+USAGE = """usage: python -m parkour.play checkpoint=PATH [key=value ...]   (overrides of conf/play.yaml)
+  e.g. checkpoint=checkpoints/generalist/model.pt task=long_jump play.level=6
+       "play.xi=[[1,1,1,1],[0.8,0.8,1.3,1.3]]" play.seconds=6"""
+
+
+def robots(cfg) -> np.ndarray:
+    """(k, 4) the ξ of the robots to play, checked against the morphology bounds."""
+    from envs.morphology import validate_xi_batch
+
+    xi = cfg.play.xi if cfg.play.xi is not None else cfg.morphology.get("xi")
+    if xi is None:
+        xi = [1.0, 1.0, 1.0, 1.0]
+    xi = np.asarray(OmegaConf.to_container(xi) if OmegaConf.is_config(xi) else xi, dtype=np.float64)
+    return validate_xi_batch(np.atleast_2d(xi), tuple(cfg.morphology.bounds))
+
+
+def tile(cfg, kind: str | None, level: int) -> tuple[int, int]:
+    """(level, column) of the tile to play on, from the config (checked before the env is built)."""
+    from envs import terrain as T
+
+    R = int(cfg.env.terrain.num_rows)
+    if not 0 <= level < R:
+        raise jobs.JobError(f"play.level={level}: the terrain has levels 0..{R - 1}")
+    types = T.column_types(cfg.task.terrain, int(cfg.env.terrain.num_cols))
+    if kind is None:
+        return level, 0
+    if kind not in types:
+        raise jobs.JobError(f"play.tile_type={kind!r}: this task's terrain has {sorted(set(types))}")
+    return level, types.index(kind)
+
+
+def write_video(frames: list[np.ndarray], fps: int, path: Path) -> None:
+    import imageio_ffmpeg
+
+    h, w = frames[0].shape[:2]
+    out = imageio_ffmpeg.write_frames(str(path), (w, h), fps=fps, codec="libx264", pix_fmt_out="yuv420p",
+                                      macro_block_size=8, ffmpeg_log_level="error")
+    out.send(None)
+    for f in frames:
+        out.send(np.ascontiguousarray(f))
+    out.close()
+
+
+def write_gif(frames: list[np.ndarray], fps: int, width: int, path: Path) -> None:
+    from PIL import Image
+
+    h, w = frames[0].shape[:2]
+    size = (width, max(1, round(h * width / w)))
+    imgs = [Image.fromarray(f).resize(size, Image.LANCZOS) for f in frames[::2]]
+    imgs[0].save(path, save_all=True, append_images=imgs[1:], duration=int(2000 / fps), loop=0, optimize=True)
+
+
+def write_strip(frames: list[np.ndarray], times: list[float], columns: int, path: Path) -> None:
+    from PIL import Image, ImageDraw
+
+    h, w = frames[0].shape[:2]
+    rows = -(-len(frames) // columns)
+    sheet = Image.new("RGB", (w * min(columns, len(frames)), h * rows), "white")
+    for i, (f, t) in enumerate(zip(frames, times)):
+        im = Image.fromarray(f)
+        ImageDraw.Draw(im).text((8, 6), f"t = {t:.1f} s", fill=(0, 0, 0))
+        sheet.paste(im, ((i % columns) * w, (i // columns) * h))
+    sheet.save(path)
+
+
+def play(cfg, run_dir: Path, log=print) -> dict:
+    """Run and record (module docstring); returns what was written and the frames' trunk positions."""
+    from envs.morphology import MorphologyError
+
+    pc = cfg.play
+    try:
+        xis = robots(cfg)
+    except MorphologyError as e:
+        raise jobs.JobError(jobs.one_line(e)) from None
+    if OmegaConf.is_missing(cfg, "checkpoint") or not cfg.checkpoint:
+        raise jobs.JobError("play needs checkpoint=PATH")
+    ckpt = jobs.read_checkpoint(cfg.checkpoint)
+    jobs.precheck_algo(ckpt, cfg.checkpoint, cfg)
+    if float(pc.seconds) <= 0 or int(pc.fps) <= 0:
+        raise jobs.JobError(f"play.seconds and play.fps must be > 0 (got {pc.seconds}, {pc.fps})")
+    lv, col = tile(cfg, pc.tile_type, int(pc.level))
+    render.check_available()  # before the (slow) env build
+    cfg = jobs.with_xi(cfg, None)
+    cfg.env.num_envs = len(xis)
+    jobs.configure_torch(cfg)
+    jobs.seed_everything(int(cfg.seed))
+    env = jobs.build_env(cfg)
+    env.set_morphology(xis)
+    n = len(xis)
+    obs = env.load_curriculum_state({"terrain_levels": torch.full((n,), lv), "terrain_cols": torch.full((n,), col)})
+    policy = jobs.inference_policy(env, cfg, ckpt, cfg.checkpoint)
+    cam = pc.camera
+    rnd = render.SimRenderer(env.sim, range(n), int(pc.width), int(pc.height), float(pc.spacing),
+                             floor=float(getattr(env, "_box_floor", -1.0)))
+    rnd.camera.distance, rnd.camera.azimuth, rnd.camera.elevation = (float(cam.distance), float(cam.azimuth),
+                                                                     float(cam.elevation))
+    every = max(1, round(1.0 / (float(pc.fps) * env.dt)))
+    snap_every = max(1, round(float(pc.snapshot_every_s) / env.dt))
+    steps = int(round(float(pc.seconds) / env.dt))
+    frames, snaps, snap_t, rows = [], [], [], []
+    with torch.inference_mode():
+        for k in range(steps + 1):
+            if k % every == 0 or k % snap_every == 0:
+                fr = render.SimRenderer.frame(env.sim, k * env.dt)
+                trunks = rnd.trunk_positions(fr)
+                rnd.look(trunks.mean(0), smooth=float(cam.smooth) if frames else 0.0)
+                img = rnd.render(fr)
+                if k % every == 0:
+                    frames.append(img)
+                    rows.append({"t": fr.t, "trunk": trunks.round(4).tolist(),
+                                 "pixel": [list(map(float, rnd.project(p))) for p in trunks]})
+                if k % snap_every == 0:
+                    snaps.append(img)
+                    snap_t.append(fr.t)
+            if k == steps:
+                break
+            obs, _, dones, _ = env.step(policy(obs))
+            if bool(dones.any()) and rows:
+                rows[-1].setdefault("episode_ends", []).extend(torch.nonzero(dones).flatten().tolist())
+    rnd.close()
+    run_dir.mkdir(parents=True, exist_ok=True)
+    out = {"video": run_dir / "play.mp4", "gif": run_dir / "play.gif", "strip": run_dir / "strip.png",
+           "frames": run_dir / "frames.json"}
+    write_video(frames, int(pc.fps), out["video"])
+    write_gif(frames, int(pc.fps), int(pc.gif_width), out["gif"])
+    write_strip(snaps, snap_t, int(pc.snapshot_columns), out["strip"])
+    meta = {"checkpoint": str(cfg.checkpoint), "task": str(cfg.task.name), "xi": xis.tolist(), "level": lv,
+            "tile_type": str(pc.tile_type), "fps": int(pc.fps), "width": int(pc.width), "height": int(pc.height),
+            "frames": rows}
+    out["frames"].write_text(json.dumps(meta))
+    log(f"[play] {len(frames)} frames of {n} robot(s) on a {pc.tile_type or 'first-column'} tile of level {lv}: "
+        + ", ".join(f"{k} {v}" for k, v in out.items()))
+    return {k: str(v) for k, v in out.items()}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else list(argv)
+    if any(a in ("-h", "--help") for a in args):
+        print(USAGE)
+        return 0
+    from envs.morphology import MorphologyError
+
+    try:
+        cfg, run_dir = jobs.compose_job("play", args)
+        jobs.claim_run_dir(run_dir, resume=False)
+        play(cfg, run_dir)
+    except (jobs.JobError, MorphologyError, render.RenderError) as e:
+        print(f"play: error: {jobs.one_line(e)}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
