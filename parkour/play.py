@@ -57,7 +57,7 @@ def write_video(frames: list[np.ndarray], fps: int, path: Path) -> None:
 
     h, w = frames[0].shape[:2]
     out = imageio_ffmpeg.write_frames(str(path), (w, h), fps=fps, codec="libx264", pix_fmt_out="yuv420p",
-                                      macro_block_size=8, ffmpeg_log_level="error")
+                                      macro_block_size=2, ffmpeg_log_level="error")
     out.send(None)
     for f in frames:
         out.send(np.ascontiguousarray(f))
@@ -101,6 +101,8 @@ def play(cfg, run_dir: Path, log=print) -> dict:
     jobs.precheck_algo(ckpt, cfg.checkpoint, cfg)
     if float(pc.seconds) <= 0 or int(pc.fps) <= 0:
         raise jobs.JobError(f"play.seconds and play.fps must be > 0 (got {pc.seconds}, {pc.fps})")
+    if int(pc.width) % 2 or int(pc.height) % 2 or min(int(pc.width), int(pc.height)) < 16:
+        raise jobs.JobError(f"play.width and play.height must be even and >= 16 (H.264), got {pc.width} x {pc.height}")
     lv, col = tile(cfg, pc.tile_type, int(pc.level))
     render.check_available()  # before the (slow) env build
     cfg = jobs.with_xi(cfg, None)
