@@ -1,4 +1,5 @@
-"""Compose conf/<name>.yaml outside a Hydra app (demo, tests, heatmap helpers); bad overrides are a CodesignError."""
+"""Compose conf/<name>.yaml outside a Hydra app (codesign.run, codesign.heatmap, demo, tests); bad overrides are a
+CodesignError."""
 
 from __future__ import annotations
 

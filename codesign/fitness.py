@@ -86,7 +86,7 @@ def evaluate_candidate(cfg: DictConfig, xi: np.ndarray, method: str, checkpoint:
     """Fine-tune (per method) and evaluate one ξ in this process. Returns the loop's result dict.
     ``envs``: reuse simulators across calls (in-process runs) instead of building two per candidate."""
     from codesign.offline import policy as policies  # imported late: the loop and its tests never need the simulator
-    from parkour import api
+    from parkour import api, jobs
 
     trial_dir = Path(trial_dir)
     xi_list = [float(v) for v in np.asarray(xi).ravel()]
@@ -105,13 +105,17 @@ def evaluate_candidate(cfg: DictConfig, xi: np.ndarray, method: str, checkpoint:
             raise CandidateError(f"fine-tune failed: {type(e).__name__}: {e}", finetune_s=time.perf_counter() - t0) from e
         ft_s = time.perf_counter() - t0
         policy, iterations = str(ft["checkpoint"]), int(ft.get("iterations", 0))
+        if ft.get("interrupted"):  # Ctrl-C / SIGTERM stopped the fine-tune early: a part-trained policy is no fitness
+            return {"interrupted": True, "fitness": None, "iterations": iterations, "finetune_s": ft_s,
+                    "evaluate_s": 0.0, "checkpoint": policy}
     elif method not in EVALUATE_ONLY:
         raise CodesignError(f"codesign.method must be one of {METHODS}, got {method!r}")
     t1 = time.perf_counter()
     try:
         ev_cfg = _with(cfg, cd.get("evaluate"))
         env = None if envs is None else envs.get("evaluate", ev_cfg, xi_list)
-        ev = policies.evaluate(ev_cfg, xi_list, policy, out_json=trial_dir / "eval.json", env=env)
+        ev = policies.evaluate(ev_cfg, xi_list, policy, env=env)
+        jobs.write_eval_json(trial_dir / "eval.json", ev)  # refuses a non-finite mean return
     except Exception as e:
         if envs is not None:
             envs.drop("evaluate")

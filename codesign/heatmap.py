@@ -15,32 +15,18 @@ import sys
 from pathlib import Path
 from typing import Callable
 
-import hydra
 import numpy as np
 from omegaconf import DictConfig, OmegaConf, open_dict
 
+from codesign.config import compose_config
 from codesign.fitness import ParkourFitness
+from codesign.grid import cell_xi, grid_values  # moved there; old names kept
 from codesign.loop import CodesignLoop, LoopSettings
 from codesign.record import TrialRecord, finished_trials, load_run
 from codesign.run import checkpoint_path, resolve_checkpoint, task_name
 from codesign.space import CodesignError, SearchSpace
 
 IDENTITY = ("task", "bounds", "method", "xi_names", "grid", "checkpoint")
-
-
-def grid_values(spec, limits=(0.6, 1.4)) -> np.ndarray:
-    try:
-        lo, hi, n = float(spec[0]), float(spec[1]), int(spec[2])
-    except (TypeError, ValueError, IndexError):
-        raise CodesignError(f"heatmap.grid must be [low, high, n], got {spec!r}") from None
-    if n < 2:
-        raise CodesignError(f"heatmap.grid needs n >= 2 cells per axis, got {n}")
-    SearchSpace.from_bounds([lo, hi], limits)  # same bound checks as the co-design
-    return np.linspace(lo, hi, n)
-
-
-def cell_xi(front: float, hind: float) -> list[float]:
-    return [float(front), float(front), float(hind), float(hind)]
 
 
 class GridLoop(CodesignLoop):
@@ -185,14 +171,23 @@ def run_heatmap(cfg: DictConfig, fitness: Callable | None = None, log: Callable[
     return out_dir
 
 
-@hydra.main(version_base=None, config_path="../conf", config_name="heatmap")
-def main(cfg: DictConfig) -> None:
+def main(argv: list[str] | None = None) -> int:
+    """Composed with Hydra's compose API, as codesign.run: bad input is one line on stderr and exit status 2."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if any(a in ("-h", "--help") for a in argv):
+        print(__doc__.strip() + "\n\nHydra overrides of conf/heatmap.yaml (key=value ...).")
+        return 0
     try:
-        run_heatmap(cfg)
+        run_heatmap(compose_config("heatmap", argv))
+        return 0
     except CodesignError as e:
-        print(f"codesign.heatmap: error: {e}", file=sys.stderr)
-        sys.exit(2)
+        print(f"codesign.heatmap: error: {' '.join(str(e).split())}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("codesign.heatmap: interrupted; rerun the same command to resume (cells in flight stay pending)",
+              file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

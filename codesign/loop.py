@@ -4,6 +4,8 @@ The fitness is injected: any callable ``fitness(xi, trial_dir) -> dict`` (or ``f
 a finite ``fitness`` and optionally ``stderr``, ``iterations``, ``finetune_s``, ``evaluate_s``, ``checkpoint``. The
 real one (codesign.fitness.ParkourFitness) fine-tunes and evaluates a policy; tests inject cheap analytic functions.
 An exception from the fitness is a failed trial: recorded with its error, left out of the GP, and the loop goes on.
+A dict with ``interrupted: True`` (the fine-tune was stopped by Ctrl-C / SIGTERM) stops the loop with
+:class:`TrialInterrupted`; that trial is not recorded, so it stays pending and the next run re-runs it.
 """
 
 from __future__ import annotations
@@ -26,6 +28,11 @@ from codesign.space import SearchSpace
 
 # Keys of a fitness result that get their own field in the trial line; everything else goes under "eval".
 RESULT_KEYS = ("fitness", "stderr", "iterations", "finetune_s", "evaluate_s", "checkpoint")
+
+
+class TrialInterrupted(KeyboardInterrupt):
+    """A candidate came back interrupted. A KeyboardInterrupt, so it passes the loop's handling of failed trials
+    and stops the run as Ctrl-C does."""
 
 
 @dataclass
@@ -86,6 +93,11 @@ class CodesignLoop:
                "source": pend["source"], "trial_dir": str(tdir)}
         try:
             res = dict(_call_fitness(self.fitness, xi, tdir))
+            if res.get("interrupted"):
+                # Neither done nor failed: a part-trained candidate says nothing about ξ, so the trial keeps only
+                # its pending line and the next run re-runs it.
+                self.log(f"[codesign] trial {trial} ({pend['source']}) ξ={_fmt(xi)} interrupted; it stays pending")
+                raise TrialInterrupted(f"trial {trial} was interrupted")
             f = res.get("fitness")
             if f is None or not isinstance(f, (int, float)) or not math.isfinite(float(f)):
                 raise ValueError(f"fitness function returned no finite 'fitness' (got {f!r})")

@@ -18,10 +18,10 @@ import sys
 from pathlib import Path
 from typing import Callable
 
-import hydra
-from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
+from codesign.checkpoints import checkpoint_path, resolve_checkpoint  # noqa: F401  (moved there; old names kept)
+from codesign.config import compose_config
 from codesign.dispatch import build_dispatch
 from codesign.fitness import METHODS, REPO_ROOT, ParkourFitness
 from codesign.loop import CodesignLoop, LoopSettings
@@ -37,49 +37,6 @@ def task_name(cfg: DictConfig) -> str:
     if not name:
         raise CodesignError("config has no task.name; compose a task group (task=long_jump|high_jump|parkour)")
     return str(name)
-
-
-def checkpoint_path(ckpt) -> Path:
-    """A checkpoint= value as a path; a relative one that is not there but is in the repo (the shipped default,
-    checkpoints/...) is taken from the repo, so it works from any working directory."""
-    path = Path(str(ckpt)).expanduser()
-    if not path.is_absolute() and not path.is_file() and (REPO_ROOT / path).is_file():
-        path = REPO_ROOT / path
-    return path
-
-
-def resolve_checkpoint(cfg: DictConfig, method: str) -> str | None:
-    """The checkpoint ``method`` needs, as an absolute path, checked up front (an unreadable or wrong kind of
-    checkpoint would fail every trial): an rsl-rl generalist for ours / online_pcodp, an offline model of the
-    matching kind (python -m codesign.offline) for offline_pcodp / eat."""
-    ckpt = cfg.get("checkpoint")
-    if method == "scratch":
-        return None
-    if not ckpt:
-        raise CodesignError(f"codesign.method={method} needs checkpoint=PATH to the pretrained generalist")
-    path = checkpoint_path(ckpt)
-    if not path.is_file():
-        raise CodesignError(f"checkpoint {path} does not exist")
-    try:
-        from codesign.offline.policy import KINDS, METHOD_OF, OfflineCheckpointError, read_offline
-        from parkour.jobs import JobError, read_checkpoint
-    except ImportError:  # the loop's tests run without the simulator
-        return str(path.resolve())
-    try:
-        offline = read_offline(path)
-        if method in KINDS:
-            if offline is None or offline["offline_kind"] != KINDS[method]:
-                raise CodesignError(f"codesign.method={method} needs a {KINDS[method]} model from `python -m "
-                                    f"codesign.offline offline.method={method}`; {path} is not one")
-        elif offline is not None:
-            raise CodesignError(f"{path} is an offline {offline['offline_kind']} model; codesign.method={method} "
-                                f"needs an rsl-rl generalist (for this model use codesign.method="
-                                f"{METHOD_OF[offline['offline_kind']]})")
-        else:
-            read_checkpoint(path)
-    except (JobError, OfflineCheckpointError) as e:
-        raise CodesignError(str(e)) from None
-    return str(path.resolve())
 
 
 def prepare(cfg: DictConfig):
@@ -154,22 +111,35 @@ def resume_config(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, li
     if not cfg.get("resume", True) or not saved_path.is_file():
         return cfg, overrides
     saved = json.loads(saved_path.read_text())
-    from codesign.config import compose_config
-
     print(f"[codesign] resuming {saved_path.parent} with its saved overrides {saved} + {overrides}")
     return compose_config("codesign", [*saved, *overrides]), overrides
 
 
-@hydra.main(version_base=None, config_path="../conf", config_name="codesign")
-def main(cfg: DictConfig) -> None:
+def task_overrides(argv: list[str]) -> list[str]:
+    """The overrides that configure the run (those of the hydra node, e.g. hydra.run.dir, do not)."""
+    return [a for a in argv if a.split("=", 1)[0].lstrip("+~").replace("/", ".").split(".")[0] != "hydra"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Composed with Hydra's compose API rather than ``@hydra.main``, so that bad input (an unknown override
+    included) is one line on stderr and exit status 2, as in the parkour jobs."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if any(a in ("-h", "--help") for a in argv):
+        print(__doc__.strip() + "\n\nHydra overrides of conf/codesign.yaml (key=value ...).")
+        return 0
     try:
-        overrides = list(HydraConfig.get().overrides.task)
-        cfg, overrides = resume_config(cfg, overrides)
+        cfg = compose_config("codesign", argv)
+        cfg, overrides = resume_config(cfg, task_overrides(argv))
         run_codesign(cfg, overrides=overrides)
+        return 0
     except CodesignError as e:
-        print(f"codesign: error: {e}", file=sys.stderr)
-        sys.exit(2)
+        print(f"codesign: error: {' '.join(str(e).split())}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("codesign: interrupted; rerun the same command to resume (trials in flight stay pending)",
+              file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

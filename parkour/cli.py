@@ -12,6 +12,7 @@ import json
 import signal
 import sys
 import threading
+from pathlib import Path
 
 from omegaconf import OmegaConf
 
@@ -34,6 +35,7 @@ def _run(job: str, argv: list[str]) -> int:
     if cfg.resume:
         overrides = jobs.resume_overrides(run_dir, overrides)
         cfg, _ = jobs.compose_job(job, overrides + [f"hydra.run.dir={run_dir}", "resume=true"])
+    jobs.validate_job_config(cfg)
     saved = [o for o in overrides if jobs._override_key(o) not in jobs.RUN_LOCATION_KEYS]
 
     if job == "pretrain":
@@ -46,9 +48,12 @@ def _run(job: str, argv: list[str]) -> int:
     elif job == "evaluate":
         if OmegaConf.is_missing(cfg, "checkpoint") or not cfg.checkpoint:
             raise jobs.JobError("evaluate needs checkpoint=PATH")
-        target = cfg.evaluate.get("out_json") or run_dir / "eval.json"
         jobs.claim_run_dir(run_dir, resume=False)
-        out = api.evaluate(cfg, cfg.morphology.get("xi"), cfg.checkpoint, out_json=target)
+        target = Path(str(cfg.evaluate.get("out_json") or run_dir / "eval.json"))
+        if target.exists():  # an earlier result is never replaced
+            raise jobs.JobError(f"evaluate.out_json={target} already exists: choose another file or remove it")
+        out = api.evaluate(cfg, cfg.morphology.get("xi"), cfg.checkpoint)
+        jobs.write_eval_json(target, out)  # only a finite result is written
         run_dir.mkdir(parents=True, exist_ok=True)  # only after success: bad input leaves no run dir
         OmegaConf.save(cfg, run_dir / "config.yaml", resolve=True)
         out = {k: v for k, v in out.items() if k != "returns"}

@@ -1,14 +1,16 @@
 """Shared machinery of the pretrain / finetune / evaluate jobs: config, run dirs, checkpoints, the runner.
 
-A job is: compose the Hydra config -> validate ξ and the checkpoint -> build the env and the rsl-rl runner -> only
-then claim the run dir (so bad input never leaves a half-written dir, let alone over an existing one) -> train ->
-export.  Every user error is a :class:`JobError` whose message is one line; the CLI prints it and exits 2.
+A job is: compose the Hydra config -> validate its values (validate_job_config), ξ and the checkpoint -> build the
+env and the rsl-rl runner -> only then claim the run dir (so bad input never leaves a half-written dir, let alone over
+an existing one) -> train -> export.  Every user error is a :class:`JobError` whose message is one line; the CLI
+prints it and exits 2.
 """
 
 from __future__ import annotations
 
 import importlib.util
 import json
+import math
 import os
 import random
 import re
@@ -101,6 +103,60 @@ def validate_morphology(cfg: DictConfig, required: bool) -> np.ndarray | None:
         raise JobError(one_line(e)) from None
 
 
+def _checked_device(device: str) -> None:
+    """cpu, or a CUDA device this machine has (torchrun's ranks are checked by parkour.distributed.configure)."""
+    from parkour.distributed import DistributedError, rank_info
+
+    try:
+        if rank_info().distributed:
+            return
+    except DistributedError as e:
+        raise JobError(str(e)) from None
+    if device == "cpu":
+        return
+    m = re.fullmatch(r"cuda(?::(\d+))?", device)
+    if m is None:
+        raise JobError(f"device must be cpu, cuda or cuda:N, got {device!r}")
+    if not torch.cuda.is_available():
+        raise JobError(f"device={device} but torch sees no CUDA device here (CPU build of torch, or no GPU "
+                       "visible): pass device=cpu")
+    index, count = int(m.group(1) or 0), torch.cuda.device_count()
+    if index >= count:
+        raise JobError(f"device={device} but only {count} CUDA device(s) are visible (cuda:0 ... cuda:{count - 1})")
+
+
+def validate_job_config(cfg: DictConfig) -> None:
+    """Check the values a job reads (types, ranges, the device, ξ) right after composing, before anything is built
+    or written: a bad one would otherwise surface as a traceback from the env or the runner, some of them after
+    the run dir was made."""
+    from envs.morphology import MorphologyError, validate_bounds
+
+    def value(key: str):
+        try:
+            return OmegaConf.select(cfg, key, throw_on_missing=True)
+        except Exception as e:  # a missing value (???) or an interpolation that does not resolve
+            raise JobError(f"{key}: {one_line(e)}") from None
+
+    def integer(key: str, low: int, high: int | None = None) -> None:
+        v = value(key)
+        if isinstance(v, bool) or not isinstance(v, int) or v < low or (high is not None and v > high):
+            span = f"in [{low}, {high}]" if high is not None else f">= {low}"
+            raise JobError(f"{key} must be an integer {span}, got {v!r}")
+
+    integer("env.num_envs", 1)
+    if cfg.get("job") != "evaluate":  # evaluation does not train
+        integer("runner.max_iterations", 1)
+    integer("seed", 0, 2**32 - 1)  # numpy's seed range
+    if value("torch_threads") is not None:
+        integer("torch_threads", 1)
+    _checked_device(str(value("device")))
+    try:
+        validate_bounds(value("morphology.bounds"))
+    except MorphologyError as e:
+        raise JobError(one_line(e)) from None
+    validate_morphology(cfg, required=False)
+
+
 def with_xi(cfg: DictConfig, xi) -> DictConfig:
     """A copy of cfg with morphology.xi set (identical robots)."""
     out = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
@@ -146,6 +202,15 @@ def read_checkpoint(path) -> dict:
         raise JobError(f"checkpoint {p} is not readable ({type(e).__name__}: {one_line(e)[:160]})") from None
     if not isinstance(ckpt, dict) or "actor_state_dict" not in ckpt:
         raise JobError(f"checkpoint {p} is not an rsl-rl checkpoint (no actor_state_dict)")
+    # A diverged run saves NaN / inf weights without complaint; a job would train on or evaluate them to a NaN
+    # return that looks like a result.
+    for name, state in ckpt.items():
+        if not name.endswith("_state_dict") or name == "optimizer_state_dict" or not isinstance(state, dict):
+            continue
+        for key, value in state.items():
+            if torch.is_tensor(value) and value.is_floating_point() and not bool(torch.isfinite(value).all()):
+                raise JobError(f"checkpoint {p}: {name.removesuffix('_state_dict')} tensor {key} holds non-finite "
+                               "values (NaN or inf): the run that saved it diverged")
     return ckpt
 
 
@@ -366,6 +431,20 @@ def write_run_files(run_dir: Path, cfg: DictConfig, env, overrides: list[str] | 
         "bounds": list(cfg.morphology.bounds),
         "xi": None if xi is None else np.round(xi, 6).tolist(),
     }))
+
+
+def write_eval_json(path, out: dict) -> None:
+    """An evaluation result as JSON (tmp + rename: never half a file). A non-finite mean return is no fitness, so
+    it is refused rather than written where it would pass for a result."""
+    ret = out.get("mean_return")
+    if isinstance(ret, bool) or not isinstance(ret, (int, float)) or not math.isfinite(ret):
+        raise JobError(f"the evaluation's mean return is {ret!r}, not a finite number (diverged policy or "
+                       f"simulation?); nothing was written to {path}")
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    tmp = p.with_suffix(p.suffix + ".tmp")
+    tmp.write_text(json.dumps(out, indent=1))
+    tmp.replace(p)
 
 
 def export_policy(runner: ParkourRunner, run_dir: Path, export_cfg) -> dict:

@@ -27,6 +27,7 @@ import torch
 import yaml
 
 from parkour import jobs
+from parkour.runlog import export_scalars, plot, read_curve, read_progress, write_csv
 
 
 def strip_checkpoint(ckpt: dict, dst: Path, note: dict) -> None:
@@ -39,8 +40,6 @@ def strip_checkpoint(ckpt: dict, dst: Path, note: dict) -> None:
 def summary(run_dir: Path, upto: int) -> dict:
     """Training seconds and the final reward of run_dir's progress.jsonl, up to iteration ``upto`` (the shipped one;
     a run may have logged a few more before it was stopped)."""
-    from codesign.experiments.curves import read_progress
-
     def upto_it(metric):
         its, v = read_progress(run_dir, metric)
         return v[its <= upto]
@@ -66,14 +65,12 @@ def merge_earlier(earlier: tuple[tuple, tuple | None], out_csv: Path) -> float:
     first = min((int(r["step"]) for r in rows), default=math.inf)
     rows_e = [r for r in rows_e if int(r["step"]) < first]
     cols = head_e + [c for c in head if c not in head_e]
-    from codesign.experiments import common as C
-
-    C.write_csv(out_csv, cols, [[r.get(c, "") for c in cols] for r in rows_e + rows])
+    write_csv(out_csv, cols, [[r.get(c, "") for c in cols] for r in rows_e + rows])
     t_csv = out_csv.with_suffix(".time.csv")
     if time_e is not None:
         t_head, t_rows = read_wide(t_csv) if t_csv.is_file() else ([], [])
         t_cols = time_e[0] + [c for c in t_head if c not in time_e[0]]
-        C.write_csv(t_csv, t_cols, [[r.get(c, "") for c in t_cols] for r in time_e[1] + t_rows])
+        write_csv(t_csv, t_cols, [[r.get(c, "") for c in t_cols] for r in time_e[1] + t_rows])
 
     def num(r, k):
         try:
@@ -141,19 +138,17 @@ def ship(run_dir: Path, out: Path, iteration: int | None, device_name: str, sect
     for name in ("config.yaml", "overrides.json"):
         if (run_dir / name).is_file():
             shutil.copy2(run_dir / name, out / name)
-    from codesign.experiments import curves
-
     if has_events:
-        curves.export_scalars(run_dir, out / "scalars.csv")
+        export_scalars(run_dir, out / "scalars.csv")
     if earlier_rows is not None:
         stats["training_s"] += merge_earlier(earlier_rows, out / "scalars.csv")
         its, rew = curve_from_csv(out / "scalars.csv", "Training/mean_reward")
     else:
-        its, rew, _ = curves.read_curve(run_dir, "mean_reward", "Training/mean_reward")
+        its, rew, _ = read_curve(run_dir, "mean_reward", "Training/mean_reward")
     if len(its):
-        curves.plot(["generalist"], [(its, rew, "progress.jsonl")], out / "reward_curve.png", smooth=10,
-                    ylabel="mean episode return", title=f"{cfg['job']}: {cfg['task']['name']}, "
-                                                         f"{cfg['env']['num_envs']} robots, {device_name}")
+        plot(["generalist"], [(its, rew, "progress.jsonl")], out / "reward_curve.png", smooth=10,
+             ylabel="mean episode return", title=f"{cfg['job']}: {cfg['task']['name']}, "
+                                                  f"{cfg['env']['num_envs']} robots, {device_name}")
     (out / "MODEL_CARD.md").write_text(card(cfg, it, stats, device_name, texts, src))
     return out
 

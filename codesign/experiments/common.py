@@ -9,7 +9,6 @@ episode, the push timer keeps counting and the env's random generator advances b
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 from pathlib import Path
@@ -17,6 +16,8 @@ from pathlib import Path
 import numpy as np
 import torch
 import yaml
+
+from parkour.runlog import write_csv  # noqa: F401  (re-exported: moved to parkour.runlog)
 
 REPO = Path(__file__).resolve().parents[2]
 SETTINGS_DIR = REPO / "conf" / "experiments"
@@ -130,17 +131,6 @@ def write_json(path: Path, obj) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
     tmp.write_text(json.dumps(jsonable(obj), indent=1, allow_nan=False))
-    tmp.replace(path)
-
-
-def write_csv(path: Path, header: list[str], rows: list[list]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with open(tmp, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(header)
-        for r in rows:
-            w.writerow(["" if (isinstance(v, float) and not math.isfinite(v)) else v for v in r])
     tmp.replace(path)
 
 

@@ -12,106 +12,16 @@ per iteration, one column per tag; the tags rsl-rl logs against elapsed seconds 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import re
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from codesign.experiments import common as C
 from codesign.experiments import stats as S
-
-
-def read_progress(run_dir: Path, metric: str) -> tuple[np.ndarray, np.ndarray]:
-    """(iterations, values) from run_dir/progress.jsonl; rows whose metric is null (no episode finished yet) are
-    skipped. A resumed run may have appended an iteration twice: the last row of an iteration wins."""
-    by_it = {}
-    for line in (Path(run_dir) / "progress.jsonl").read_text().splitlines():
-        if not line.strip():
-            continue
-        try:
-            row = json.loads(line)
-        except json.JSONDecodeError:  # a line cut by a kill mid-write
-            continue
-        v = row.get(metric)
-        if v is not None and "it" in row:
-            by_it[int(row["it"])] = float(v)
-    its = np.array(sorted(by_it), dtype=np.int64)
-    return its, np.array([by_it[i] for i in its], dtype=np.float64)
-
-
-def training_seconds(run_dir: Path) -> float:
-    """Collection + learning time summed over the iterations of progress.jsonl (paper Sec. III-B compares the DR
-    methods' training times); nan without progress.jsonl."""
-    p = Path(run_dir) / "progress.jsonl"
-    if not p.is_file():
-        return math.nan
-    by_it = {}
-    for line in p.read_text().splitlines():
-        try:
-            row = json.loads(line)
-        except json.JSONDecodeError:
-            continue
-        if "it" in row:
-            by_it[int(row["it"])] = float(row.get("collect_s") or 0.0) + float(row.get("learn_s") or 0.0)
-    return float(sum(by_it.values()))
-
-
-def _accumulator(run_dir: Path):
-    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
-
-    ea = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})  # 0 = keep every point
-    ea.Reload()
-    return ea
-
-
-def read_tensorboard(run_dir: Path, tag: str) -> tuple[np.ndarray, np.ndarray]:
-    ea = _accumulator(run_dir)
-    tags = ea.Tags().get("scalars", [])
-    if tag not in tags:
-        raise SystemExit(f"error: {run_dir} has no progress.jsonl and its tensorboard events have no tag {tag!r} "
-                         f"(tags: {', '.join(tags[:12])}{'...' if len(tags) > 12 else ''})")
-    by_step = {int(e.step): float(e.value) for e in ea.Scalars(tag)}
-    its = np.array(sorted(by_step), dtype=np.int64)
-    return its, np.array([by_step[i] for i in its], dtype=np.float64)
-
-
-def read_curve(run_dir: Path, metric: str, tag: str) -> tuple[np.ndarray, np.ndarray, str]:
-    run_dir = Path(run_dir)
-    if not run_dir.is_dir():
-        raise SystemExit(f"error: run dir not found: {run_dir}")
-    if (run_dir / "progress.jsonl").is_file():
-        its, v = read_progress(run_dir, metric)
-        return its, v, "progress.jsonl"
-    if not list(run_dir.glob("events.out.tfevents.*")):
-        raise SystemExit(f"error: {run_dir} has neither progress.jsonl nor tensorboard event files")
-    its, v = read_tensorboard(run_dir, tag)
-    return its, v, "tensorboard"
-
-
-def _wide(ea, tags) -> list[list]:
-    table, wall = {}, {}
-    for t in tags:
-        for e in ea.Scalars(t):
-            table.setdefault(int(e.step), {})[t] = float(e.value)
-            wall.setdefault(int(e.step), float(e.wall_time))
-    return [[s, wall[s], *[table[s].get(t, math.nan) for t in tags]] for s in sorted(table)]
-
-
-def export_scalars(run_dir: Path, out_csv: Path) -> int:
-    """Every tensorboard scalar of run_dir as a wide CSV (step, wall_time, one column per tag); returns #rows.
-    rsl-rl logs its ".../time" tags against elapsed seconds, not iterations: those go to <out>.time.csv."""
-    ea = _accumulator(Path(run_dir))
-    tags = sorted(ea.Tags().get("scalars", []))
-    by_it = [t for t in tags if not t.endswith("/time")]
-    by_s = [t for t in tags if t.endswith("/time")]
-    rows = _wide(ea, by_it)
-    C.write_csv(Path(out_csv), ["step", "wall_time", *by_it], rows)
-    if by_s:
-        C.write_csv(Path(out_csv).with_suffix(".time.csv"), ["seconds", "wall_time", *by_s], _wide(ea, by_s))
-    return len(rows)
+from parkour.runlog import (  # noqa: F401  (re-exported: the readers live with the run dir's logs)
+    _accumulator, _wide, break_at_gaps, export_scalars, plot, read_curve, read_progress, read_tensorboard,
+    training_seconds)
 
 
 def summarize(labels, curves, last_k: int, frac: float, window: int, pairs, seconds=None) -> tuple[list, list]:
@@ -130,37 +40,6 @@ def summarize(labels, curves, last_k: int, frac: float, window: int, pairs, seco
                      "reference_mean": rb["last_k_mean"], "gap_pct": S.pct_gap(ra["last_k_mean"], rb["last_k_mean"]),
                      "abs_gap_pct": abs(S.pct_gap(ra["last_k_mean"], rb["last_k_mean"]))})
     return runs, gaps
-
-
-def break_at_gaps(its, *series) -> tuple[np.ndarray, ...]:
-    """its and each series with a NaN inserted wherever iterations are missing (e.g. a log whose last rows were lost),
-    so a plotted line stops there instead of drawing a straight segment across the gap."""
-    its = np.asarray(its, dtype=np.float64)
-    at = np.flatnonzero(np.diff(its) > 1) + 1
-    return tuple(np.insert(np.asarray(a, dtype=np.float64), at, np.nan) for a in (its, *series))
-
-
-def plot(labels, curves, out: Path, smooth: int, ylabel: str, title: str | None) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4.2), layout="constrained")
-    for lab, (its, v, _) in zip(labels, curves):
-        x, y, raw = break_at_gaps(its, S.moving_average(v, smooth), v)
-        line, = ax.plot(x, y, label=lab, lw=1.4)
-        if smooth > 1:  # the raw curve faintly behind the smoothed one
-            ax.plot(x, raw, color=line.get_color(), alpha=0.2, lw=0.8)
-    ax.set_xlabel("iteration")
-    ax.set_ylabel(ylabel)
-    if title:
-        ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=130)
-    plt.close(fig)
 
 
 def _pairs(specs: list[str], labels: list[str]) -> list[tuple[int, int]]:

@@ -7,6 +7,8 @@ import math
 import numpy as np
 from scipy import stats as sps
 
+from parkour.runlog import moving_average  # moved to parkour.runlog; still importable from here
+
 
 def _finite(x) -> np.ndarray:
     a = np.asarray(x, dtype=np.float64).ravel()
@@ -56,18 +58,6 @@ def pct_gap(a: float, ref: float) -> float:
     if not np.isfinite(a) or not np.isfinite(ref) or ref == 0:
         return math.nan
     return float(100.0 * (a - ref) / abs(ref))
-
-
-def moving_average(values, window: int) -> np.ndarray:
-    """Trailing moving average (the first window-1 points average what exists so far); window 1 = identity."""
-    v = np.asarray(values, dtype=np.float64)
-    w = max(1, int(window))
-    if w == 1 or v.size == 0:
-        return v.copy()
-    c = np.cumsum(np.insert(v, 0, 0.0))
-    idx = np.arange(1, v.size + 1)
-    lo = np.maximum(idx - w, 0)
-    return (c[idx] - c[lo]) / (idx - lo)
 
 
 def convergence_iteration(its, values, final: float, frac: float, window: int):

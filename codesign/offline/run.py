@@ -36,7 +36,7 @@ IDENTITY = ("method", "task", "morphologies", "generalist", "expert_iterations",
 
 def typical_morphologies(grid) -> np.ndarray:
     """The cells on both diagonals of the heatmap's grid, centre excluded (16 of the paper's 9 × 9), as ξ rows."""
-    from codesign.heatmap import cell_xi, grid_values
+    from codesign.grid import cell_xi, grid_values
 
     v = grid_values(grid)
     n = len(v)
@@ -134,7 +134,7 @@ def gather(cfg: DictConfig, out_dir: Path, generalist: str, xis: np.ndarray, log
 
 def main_job(cfg: DictConfig, log=print) -> Path:
     from codesign.offline.learn import learn, learner_config
-    from codesign.run import resolve_checkpoint
+    from codesign.checkpoints import resolve_checkpoint
 
     oc = cfg.offline
     if str(oc.method) not in KINDS:
