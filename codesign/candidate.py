@@ -7,22 +7,17 @@ JSON atomically (tmp + rename) so the parent never reads half a file. On failure
 
 from __future__ import annotations
 
-import json
-import os
 import sys
 import traceback
 from pathlib import Path
 
 from omegaconf import OmegaConf
 
+from parkour.fileio import atomic_write_json
+
 
 def _write_json(path: Path, obj: dict) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with open(tmp, "w") as f:
-        json.dump(obj, f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    atomic_write_json(path, obj, fsync=True)
 
 
 def main(argv=None) -> int:

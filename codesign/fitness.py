@@ -68,7 +68,7 @@ class EnvCache:
         from codesign.experiments.common import EnvSnapshot, build_env
 
         if role not in self._envs:
-            from parkour.jobs import seed_everything
+            from parkour.job_config import seed_everything
 
             seed_everything(int(cfg.seed))  # as parkour.api does before its own build: same robots, same DR draws
             env = build_env(cfg, xi)

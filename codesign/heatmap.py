@@ -25,6 +25,7 @@ from codesign.loop import CodesignLoop, LoopSettings
 from codesign.record import TrialRecord, finished_trials, load_run
 from codesign.run import checkpoint_path, resolve_checkpoint, task_name
 from codesign.space import CodesignError, SearchSpace
+from parkour.fileio import atomic_open
 
 IDENTITY = ("task", "bounds", "method", "xi_names", "grid", "checkpoint")
 
@@ -101,7 +102,7 @@ def write_outputs(out_dir: Path, title: str | None = None) -> tuple[Path, Path]:
     front, hind, m = heatmap_matrix(meta, events)
     n = len(front)
     csv_path = Path(out_dir) / "heatmap.csv"
-    with open(csv_path.with_suffix(".csv.tmp"), "w", newline="") as f:
+    with atomic_open(csv_path, newline="") as f:
         w = csv.writer(f)
         w.writerow(["front", "hind", *meta["xi_names"], "fitness", "stderr", "status", "goals_reached", "falls",
                     "iterations", "finetune_s", "evaluate_s", "checkpoint", "error"])
@@ -117,7 +118,6 @@ def write_outputs(out_dir: Path, title: str | None = None) -> tuple[Path, Path]:
             w.writerow([f"{xi[0]:.4f}", f"{xi[2]:.4f}", *t["xi"], t.get("fitness"), t.get("stderr"), t["status"],
                         ev.get("goals_reached"), ev.get("falls"), t.get("iterations"), t.get("finetune_s"),
                         t.get("evaluate_s"), t.get("checkpoint"), err])
-    csv_path.with_suffix(".csv.tmp").replace(csv_path)
 
     fig, ax = plt.subplots(figsize=(7.5, 6.2), layout="constrained")
     im = draw(ax, front, hind, m, title or f"{meta['task']}: {meta['method']}  ({Path(str(meta['checkpoint'])).name})")

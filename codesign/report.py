@@ -17,6 +17,7 @@ import numpy as np
 
 from codesign.record import finished_trials, load_run, pending_trials
 from codesign.space import CodesignError, SearchSpace
+from parkour.fileio import atomic_write_text
 
 
 def _num(v, fmt=".4g") -> str:
@@ -221,18 +222,56 @@ def write_report(run_dir: Path, bo_cfg: dict | None = None) -> Path:
     plot_best_so_far(summary, run_dir / "best_so_far.png")
     plot_xi_pairs(summary, run_dir / "xi_pairs.png", bo_cfg)
     out = run_dir / "report.md"
-    tmp = out.with_suffix(".md.tmp")
-    tmp.write_text(render_markdown(summary))
-    tmp.replace(out)
+    atomic_write_text(out, render_markdown(summary))
+    return out
+
+
+TASK_TILE = {"long_jump": "gap", "high_jump": "platform"}   # the obstacle each task's ladder is made of
+
+
+def write_video(run_dir: Path, overrides=(), log=print) -> dict:
+    """best_vs_nominal.mp4 / .gif / _strip.png in run_dir: the best candidate with its policy (left) and the nominal
+    robot with the run's generalist (right), each alone on the same tile of the task (parkour.play, conf/play.yaml;
+    ``overrides`` of it, e.g. play.level=6), and a link to them in report.md."""
+    from parkour import jobs
+    from parkour import play as P
+
+    meta, events = load_run(Path(run_dir))
+    best = summarize(meta, events)["best"]
+    if best is None:
+        raise CodesignError(f"{run_dir}: no finished trial to show")
+    task = str(meta.get("task"))
+    common = [f"task={task}", f"play.tile_type={TASK_TILE.get(task, 'gap')}", *overrides]
+    recs = []
+    for ckpt, xi in ((best.get("checkpoint") or meta["checkpoint"], best["xi"]), (meta["checkpoint"], [1.0] * 4)):
+        try:
+            cfg, _ = jobs.compose_job("play", [f"checkpoint={ckpt}", f"play.xi=[{list(map(float, xi))}]", *common])
+            recs.append(P.record(cfg))
+        except (jobs.JobError, P.render.RenderError) as e:
+            raise CodesignError(f"video: {jobs.one_line(e)}") from None
+    out = P.write(P.side_by_side(recs), cfg.play, Path(run_dir), stem="best_vs_nominal")
+    report = Path(run_dir) / "report.md"
+    if report.is_file() and "best_vs_nominal" not in report.read_text():
+        atomic_write_text(report, report.read_text() + (
+            f"## The best candidate against the nominal robot\n\nLeft: trial {best['trial']}, ξ = "
+            f"{[round(v, 3) for v in best['xi']]}, its policy; right: the nominal robot, the generalist "
+            f"([video](best_vs_nominal.mp4)).\n\n![best vs nominal](best_vs_nominal_strip.png)\n"))
+    log(f"[codesign.report] " + ", ".join(f"{k} {v}" for k, v in out.items()))
     return out
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run_dir", type=Path)
-    args = ap.parse_args(argv)
+    ap.add_argument("--video", action="store_true",
+                    help="also render the best candidate against the nominal robot (parkour.play, a few minutes on "
+                         "a CPU)")
+    ap.add_argument("play_overrides", nargs="*", metavar="key=value", help="with --video: overrides of conf/play.yaml")
+    args = ap.parse_intermixed_args(argv)
     try:
         out = write_report(args.run_dir)
+        if args.video:
+            write_video(args.run_dir, args.play_overrides)
     except CodesignError as e:
         print(f"codesign.report: error: {e}", file=sys.stderr)
         return 2

@@ -89,7 +89,7 @@ def run_codesign(cfg: DictConfig, fitness: Callable | None = None, log: Callable
     with TrialRecord(run_dir, meta, resume=bool(cfg.get("resume", True))) as record:
         if record.meta.get("checkpoint") != meta["checkpoint"]:
             log(f"[codesign] WARNING: the record's trials used checkpoint {record.meta.get('checkpoint')}, "
-                f"this session uses {meta['checkpoint']}")
+                f"this run uses {meta['checkpoint']}")
         _save_config(cfg, run_dir)
         if overrides is not None and not (run_dir / OVERRIDES_NAME).exists():
             (run_dir / OVERRIDES_NAME).write_text(json.dumps(list(overrides)))

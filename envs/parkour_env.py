@@ -112,7 +112,7 @@ def _switch(value, auto: bool, key: str) -> bool:
 
 class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
     # extras["log"]: these keys are means over all robots in the step; the others are means over the episodes that
-    # ended in it, which parkour.jobs.episode_weighted_logs weights by episodes_done when an iteration is logged
+    # ended in it, which parkour.runner.episode_weighted_logs weights by episodes_done when an iteration is logged
     LOG_PER_STEP_KEYS = ("terrain_level", "episodes_done", "parked")  # + level/<type>, parked/<type> (instance)
 
     def __init__(self, cfg, device: str = "cpu"):
@@ -122,7 +122,7 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
         self.device = torch.device(device)
         self.num_envs = n = int(ec.num_envs)
         self.num_actions = 12
-        seed = int(cfg.get("seed", 0))
+        seed = int(cfg.seed)
         self._rng = np.random.default_rng(seed)
         self._gen = torch.Generator(device=self.device)
         self._gen.manual_seed(seed)
@@ -130,7 +130,7 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
         # terrain and the per-env tile assignment
         self.terrain = T.generate(ec.terrain, tk.terrain)
         ter = self.terrain
-        physics = str(ec.terrain.get("physics", "heightfield"))
+        physics = str(ec.terrain.physics)
         if physics not in ("heightfield", "boxes"):
             raise ValueError(f"env.terrain.physics={physics!r}: expected 'heightfield' or 'boxes'")
         self.box_terrain = physics == "boxes"
@@ -228,11 +228,11 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
         self._stats_count = torch.zeros(n, dtype=torch.long, device=self.device)
         self.extras = {}
         self._graphs = {}
-        self._use_graphs = self.device.type == "cuda" and bool(ec.get("cuda_graph", True))
-        self._boxes_in_graph = self.box_terrain and bool(ec.terrain.get("boxes_in_graph", False))
+        self._use_graphs = self.device.type == "cuda" and bool(ec.cuda_graph)
+        self._boxes_in_graph = self.box_terrain and bool(ec.terrain.boxes_in_graph)
         # The resets of a step as one more graph, so the step has no host sync. Dynamics DR drawn at every reset needs
         # the reset worlds' indices, so it keeps the eager path.
-        self._reset_in_graph = _switch(ec.get("reset_in_graph", "auto"), self._use_graphs, "env.reset_in_graph") and \
+        self._reset_in_graph = _switch(ec.reset_in_graph, self._use_graphs, "env.reset_in_graph") and \
             not bool(self._dr.physical.resample_on_reset)
         self._obs = self._obs_fn()                                           # allocates the obs buffers
         self.reset()

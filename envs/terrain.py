@@ -115,7 +115,7 @@ def generate(env_terrain_cfg, task_cfg, seed: int | None = None) -> Terrain:
     border = float(tc["border"])
     n_obs = int(tc["num_obstacles"])
     rng = np.random.default_rng(int(tc["seed"]) if seed is None else seed)
-    ladder = bool(task_cfg.get("ladder", False))
+    ladder = bool(task_cfg["ladder"])
 
     def cells(m):
         return int(round(m / res))
@@ -163,7 +163,7 @@ def generate(env_terrain_cfg, task_cfg, seed: int | None = None) -> Terrain:
     vres = float(tc["vertical_resolution"])
     params = task_cfg["params"]
     # the heightfield physics stands on the snapped cells, so its metadata stays snapped whatever box_exact says
-    exact = tc.get("physics", "boxes") == "boxes" and bool(tc.get("box_exact", False))
+    exact = tc["physics"] == "boxes" and bool(tc["box_exact"])
     tile_feats = {}
 
     for i in range(R):
@@ -239,10 +239,10 @@ def generate(env_terrain_cfg, task_cfg, seed: int | None = None) -> Terrain:
     heights = (base + noise).astype(np.float32)
     threshold = float(tc["edge_threshold"])
     ramp_x, ramp_y = edge_ramps(base, threshold)                      # noise-free: roughness makes no edges
-    apron = tc.get("box_apron", (10.0, 3.0))
+    apron = tc["box_apron"]
     if exact:
         rough_rng = np.random.default_rng([int(tc["seed"]) if seed is None else seed, 1])  # obstacles draw as without
-        runs = {k: exact_runs(f, k[0] * L, L, start, tc.get("box_roughness"), rough_rng, vres)
+        runs = {k: exact_runs(f, k[0] * L, L, start, tc["box_roughness"], rough_rng, vres)
                 for k, f in tile_feats.items()}
         profile, profile_y = pack_profiles(runs, R, C, L, W, apron)
     else:
@@ -283,7 +283,7 @@ def exact_runs(feats, x0, L, start, roughness, rng, vres: float) -> np.ndarray:
         on = (mids >= xa) & (mids < xb)
         top[on], ground[on] = z, False
     runs = [[a, b, t, g] for a, b, t, g in zip(cuts[:-1], cuts[1:], top, ground)]
-    if roughness is not None and bool(roughness.get("enabled", True)):
+    if roughness is not None and bool(roughness["enabled"]):
         amp = rng.uniform(*[float(v) for v in roughness["amplitude"]])
         lo, hi = (float(v) for v in roughness["piece"])
         rough = []

@@ -2,12 +2,11 @@
 
 ``cfg`` is a composed config with the groups morphology, env, task, sim, algo, runner, dr (+ device, seed); get one
 with :func:`load_config` ("pretrain" | "finetune" | "evaluate" + Hydra overrides).  Errors from bad input are
-:class:`parkour.jobs.JobError` (one-line message).
+:class:`parkour.errors.JobError` (one-line message).
 """
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from pathlib import Path
@@ -16,7 +15,8 @@ import torch
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from parkour import distributed, jobs
-from parkour.jobs import JobError
+from parkour.errors import JobError
+from parkour.fileio import atomic_write_json
 
 __all__ = ["JobError", "evaluate", "finetune", "load_config", "pretrain"]
 
@@ -199,7 +199,5 @@ def evaluate(cfg: DictConfig, xi, checkpoint: str, out_json: Path | None = None,
     if out_json is not None:
         p = Path(out_json)
         p.parent.mkdir(parents=True, exist_ok=True)
-        tmp = p.with_suffix(p.suffix + ".tmp")
-        tmp.write_text(json.dumps(out, indent=1))
-        tmp.replace(p)
+        atomic_write_json(p, out, indent=1)
     return out

@@ -22,7 +22,8 @@ from contextlib import nullcontext
 import torch
 
 from envs.bench import PhaseTimer, _sync, add_common_args, run, timed_physics
-from parkour import jobs
+from parkour.job_config import configure_torch
+from parkour.runner import build_runner
 
 
 def ppo_iteration(alg, env, obs, steps: int, timer=None):
@@ -45,8 +46,8 @@ def ppo_iteration(alg, env, obs, steps: int, timer=None):
 
 def bench_ppo(env, cfg, iterations: int, profile_top: int = 0) -> dict:
     """Full PPO iterations (rollout of num_steps_per_env + update), split: physics, rest of env, policy, update."""
-    jobs.configure_torch(cfg)  # cuda_tf32, as the training jobs run
-    runner = jobs.build_runner(env, cfg, None)
+    configure_torch(cfg)  # cuda_tf32, as the training jobs run
+    runner = build_runner(env, cfg, None)
     alg, dev, steps = runner.alg, env.device, int(cfg.runner.num_steps_per_env)
     timer = PhaseTimer(dev)
     obs = env.get_observations().to(runner.device)

@@ -9,7 +9,6 @@ second. Runs on the CPU; bad input is one line and exit 2, as for the other jobs
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
@@ -18,6 +17,7 @@ import torch
 from omegaconf import OmegaConf
 
 from parkour import api, jobs
+from parkour.fileio import atomic_write_json
 
 USAGE = "usage: python -m parkour.diagnose CHECKPOINT [key=value ...]   (overrides of conf/diagnose.yaml)"
 TILE_MODES = ("spread", "training", "level")
@@ -123,14 +123,6 @@ def diagnose(cfg, checkpoint: str) -> dict:
     return doc
 
 
-def _write(path: Path, doc: dict) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(doc, indent=1))
-    tmp.replace(path)
-
-
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else list(argv)
     if any(a in ("-h", "--help") for a in args) or not args or "=" in args[0]:
@@ -146,7 +138,8 @@ def main(argv: list[str] | None = None) -> int:
         if target.exists():
             raise jobs.JobError(f"diagnose.out_json={target} exists: name a new file")
         doc = diagnose(cfg, checkpoint)
-        _write(target, doc)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_json(target, doc, indent=1)
     except (jobs.JobError, MorphologyError) as e:
         print(f"diagnose: error: {jobs.one_line(e)}", file=sys.stderr)
         return 2

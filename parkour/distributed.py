@@ -33,6 +33,8 @@ from typing import Mapping
 import numpy as np
 from omegaconf import DictConfig, OmegaConf, open_dict
 
+from parkour.errors import JobError
+
 
 class DistributedError(ValueError):
     """A torchrun / device / config mismatch; the message is one line."""
@@ -134,8 +136,6 @@ def shards_spatial_dr(cfg: DictConfig) -> bool:
 def configure(cfg: DictConfig, info: RankInfo | None = None) -> tuple[DictConfig, RankInfo]:
     """A copy of the job config for this rank (device cuda:LOCAL_RANK, seed + RANK; the base seed kept as
     ``distributed.base_seed``).  Unchanged (same object) outside torchrun."""
-    from parkour.jobs import JobError  # late: parkour.jobs imports this module
-
     try:
         info = rank_info() if info is None else info
         if not info.distributed:

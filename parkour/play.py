@@ -86,8 +86,9 @@ def write_strip(frames: list[np.ndarray], times: list[float], columns: int, path
     sheet.save(path)
 
 
-def play(cfg, run_dir: Path, log=print) -> dict:
-    """Run and record (module docstring); returns what was written and the frames' trunk positions."""
+def record(cfg) -> dict:
+    """Run the robots of ``cfg`` (conf/play.yaml composed) and render them: dict(frames, snapshots, snapshot_t,
+    rows (per frame: time, trunk positions, their pixels, episode ends), meta)."""
     from envs.morphology import MorphologyError
 
     pc = cfg.play
@@ -143,19 +144,40 @@ def play(cfg, run_dir: Path, log=print) -> dict:
             if bool(dones.any()) and rows:
                 rows[-1].setdefault("episode_ends", []).extend(torch.nonzero(dones).flatten().tolist())
     rnd.close()
-    run_dir.mkdir(parents=True, exist_ok=True)
-    out = {"video": run_dir / "play.mp4", "gif": run_dir / "play.gif", "strip": run_dir / "strip.png",
-           "frames": run_dir / "frames.json"}
-    write_video(frames, int(pc.fps), out["video"])
-    write_gif(frames, int(pc.fps), int(pc.gif_width), out["gif"])
-    write_strip(snaps, snap_t, int(pc.snapshot_columns), out["strip"])
     meta = {"checkpoint": str(cfg.checkpoint), "task": str(cfg.task.name), "xi": xis.tolist(), "level": lv,
-            "tile_type": str(pc.tile_type), "fps": int(pc.fps), "width": int(pc.width), "height": int(pc.height),
-            "frames": rows}
-    out["frames"].write_text(json.dumps(meta))
-    log(f"[play] {len(frames)} frames of {n} robot(s) on a {pc.tile_type or 'first-column'} tile of level {lv}: "
-        + ", ".join(f"{k} {v}" for k, v in out.items()))
+            "tile_type": str(pc.tile_type), "fps": int(pc.fps), "width": int(pc.width), "height": int(pc.height)}
+    return {"frames": frames, "snapshots": snaps, "snapshot_t": snap_t, "rows": rows, "meta": meta}
+
+
+def side_by_side(recordings: list[dict]) -> dict:
+    """One recording whose pictures are those of ``recordings`` (same fps and length) next to each other."""
+    join = lambda key: [np.hstack(fs) for fs in zip(*(r[key] for r in recordings))]  # noqa: E731
+    return {"frames": join("frames"), "snapshots": join("snapshots"), "snapshot_t": recordings[0]["snapshot_t"],
+            "rows": [], "meta": {"side_by_side": [r["meta"] for r in recordings]}}
+
+
+def write(rec: dict, pc, run_dir: Path, stem: str = "play") -> dict:
+    """<stem>.mp4, <stem>.gif, <stem>_strip.png (strip.png for play) and frames.json (play only) in run_dir."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    out = {"video": run_dir / f"{stem}.mp4", "gif": run_dir / f"{stem}.gif",
+           "strip": run_dir / ("strip.png" if stem == "play" else f"{stem}_strip.png")}
+    write_video(rec["frames"], int(pc.fps), out["video"])
+    write_gif(rec["frames"], int(pc.fps), int(pc.gif_width), out["gif"])
+    write_strip(rec["snapshots"], rec["snapshot_t"], int(pc.snapshot_columns), out["strip"])
+    if rec["rows"]:
+        out["frames"] = run_dir / "frames.json"
+        out["frames"].write_text(json.dumps({**rec["meta"], "frames": rec["rows"]}))
     return {k: str(v) for k, v in out.items()}
+
+
+def play(cfg, run_dir: Path, log=print) -> dict:
+    """Run, record and write (module docstring); returns the paths written."""
+    rec = record(cfg)
+    out = write(rec, cfg.play, run_dir)
+    m = rec["meta"]
+    log(f"[play] {len(rec['frames'])} frames of {len(m['xi'])} robot(s) on a {m['tile_type']} tile of level "
+        f"{m['level']}: " + ", ".join(f"{k} {v}" for k, v in out.items()))
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from parkour.fileio import atomic_open
+
 
 def read_progress(run_dir: Path, metric: str) -> tuple[np.ndarray, np.ndarray]:
     """(iterations, values) from run_dir/progress.jsonl; rows whose metric is null (no episode finished yet) are
@@ -108,13 +110,11 @@ def export_scalars(run_dir: Path, out_csv: Path) -> int:
 # ---------------------------------------------------------------------------------------------------------- writers
 def write_csv(path: Path, header: list[str], rows: list[list]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with open(tmp, "w", newline="") as f:
+    with atomic_open(path, newline="") as f:
         w = csv.writer(f)
         w.writerow(header)
         for r in rows:
             w.writerow(["" if (isinstance(v, float) and not math.isfinite(v)) else v for v in r])
-    tmp.replace(path)
 
 
 # ---------------------------------------------------------------------------------------------------------- plotting

@@ -26,7 +26,8 @@ import numpy as np
 import torch
 import yaml
 
-from parkour import jobs
+from parkour.checkpoints import list_checkpoints, read_checkpoint
+from parkour.errors import JobError
 from parkour.runlog import export_scalars, plot, read_curve, read_progress, write_csv
 
 
@@ -113,24 +114,24 @@ def card(cfg: dict, it: int, stats: dict, device_name: str, sections: list[str],
 def ship(run_dir: Path, out: Path, iteration: int | None, device_name: str, sections: list[Path],
          earlier: Path | None = None) -> Path:
     run_dir = Path(run_dir)
-    ckpts = jobs.list_checkpoints(run_dir)
+    ckpts = list_checkpoints(run_dir)
     if not ckpts:
-        raise jobs.JobError(f"no model_<it>.pt in {run_dir}")
+        raise JobError(f"no model_<it>.pt in {run_dir}")
     src = ckpts[-1] if iteration is None else run_dir / f"model_{iteration}.pt"
     need = [run_dir / "config.yaml", *sections] + ([Path(earlier) / "scalars.csv"] if earlier is not None else [])
     missing = [p for p in need if not Path(p).is_file()]
     if missing:
-        raise jobs.JobError(f"not found: {missing[0]}")
+        raise JobError(f"not found: {missing[0]}")
     texts = [Path(p).read_text() for p in sections]  # read everything before writing anything
     has_events = bool(list(run_dir.glob("events.out.tfevents.*")))
     earlier_rows = None
     if earlier is not None:
         if not has_events:
-            raise jobs.JobError(f"--earlier needs this run's tensorboard events, and {run_dir} has none")
+            raise JobError(f"--earlier needs this run's tensorboard events, and {run_dir} has none")
         t_e = Path(earlier) / "scalars.time.csv"
         earlier_rows = (read_wide(Path(earlier) / "scalars.csv"), read_wide(t_e) if t_e.is_file() else None)
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
-    ckpt = jobs.read_checkpoint(src)
+    ckpt = read_checkpoint(src)
     it = int(ckpt.get("iter", -1))
     stats = summary(run_dir, it)
     out.mkdir(parents=True, exist_ok=True)
@@ -166,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     try:
         out = ship(a.run_dir, a.out, a.iteration, a.device_name, a.section, a.earlier)
-    except jobs.JobError as e:
+    except JobError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(json.dumps({"out": str(out), "files": sorted(p.name for p in out.iterdir())}))

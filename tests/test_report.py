@@ -81,3 +81,25 @@ def test_report_with_almost_nothing(tmp_path, n_done):
     assert "high_jump" in text
     assert ("No successful trial yet." in text) == (n_done == 0)
     assert (tmp_path / "xi_pairs.png").exists() and (tmp_path / "best_so_far.png").exists()
+
+
+def test_report_video_shows_the_best_candidate_beside_the_nominal_robot(tmp_path):
+    """--video: the best trial's ξ with its policy and the nominal robot with the generalist, side by side."""
+    generalist = REPO / "checkpoints" / "generalist" / "model.pt"
+    meta = {"task": "long_jump", "bounds": [0.6, 1.4], "method": "online_pcodp", "xi_names": NAMES,
+            "checkpoint": str(generalist)}
+    with TrialRecord(tmp_path, meta) as rec:
+        xi = [0.8, 0.8, 1.3, 1.3]
+        rec.append({"type": "pending", "trial": 0, "attempt": 0, "source": "sobol", "xi": xi, "xi_unit": [0.5] * 4})
+        rec.append({"type": "trial", "trial": 0, "attempt": 0, "source": "sobol", "xi": xi, "status": "done",
+                    "fitness": 5.0, "stderr": 0.1, "checkpoint": str(generalist)})
+    r = subprocess.run([sys.executable, "-m", "codesign.report", str(tmp_path), "--video", "play.seconds=0.4",
+                        "play.fps=10", "play.width=96", "play.height=64", "play.snapshot_every_s=0.2",
+                        "torch_threads=1"], cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    from PIL import Image
+
+    strip = Image.open(tmp_path / "best_vs_nominal_strip.png")
+    assert strip.size == (3 * 2 * 96, 64)                           # 0, 0.2, 0.4 s; two robots' pictures each
+    assert (tmp_path / "best_vs_nominal.mp4").stat().st_size > 1000
+    assert "best_vs_nominal.mp4" in (tmp_path / "report.md").read_text()

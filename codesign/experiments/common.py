@@ -9,7 +9,6 @@ episode, the push timer keeps counting and the env's random generator advances b
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -17,6 +16,7 @@ import numpy as np
 import torch
 import yaml
 
+from parkour.fileio import atomic_write_json
 from parkour.runlog import write_csv  # noqa: F401  (re-exported: moved to parkour.runlog)
 
 REPO = Path(__file__).resolve().parents[2]
@@ -39,11 +39,11 @@ def checkpoint_algo(path: str) -> str | None:
     """The algorithm a checkpoint was trained with (its embedded job metadata), or None (also for the offline
     baselines' models, which no PPO config describes)."""
     from codesign.offline.policy import is_offline
-    from parkour import jobs
+    from parkour.checkpoints import read_checkpoint
 
     if is_offline(path):
         return None
-    return (jobs.read_checkpoint(path).get("infos") or {}).get("algo")
+    return (read_checkpoint(path).get("infos") or {}).get("algo")
 
 
 def config_for(job: str, overrides: list[str], checkpoint: str | None = None):
@@ -129,9 +129,7 @@ def jsonable(x):
 
 def write_json(path: Path, obj) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(jsonable(obj), indent=1, allow_nan=False))
-    tmp.replace(path)
+    atomic_write_json(path, jsonable(obj), indent=1, allow_nan=False)
 
 
 def fmt(v: float, nd: int = 2) -> str:

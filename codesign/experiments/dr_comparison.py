@@ -170,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("give at least two --checkpoint LABEL=PATH to compare")
     if a.num_morphologies < 2:
         ap.error("--num-morphologies must be >= 2 (a t-test needs two values per policy)")
-    from parkour.jobs import JobError
+    from parkour.errors import JobError
 
     try:
         run(cks, a.num_morphologies, C.parse_overrides(a.overrides), a.out_dir, a.xi_seed, settings)

@@ -139,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     xis = np.array(a.xi if a.xi else settings["default_xi"], dtype=float)
     tasks = {t: settings["tasks"][t] for t in a.task} if a.task else None
     from envs.morphology import MorphologyError
-    from parkour.jobs import JobError
+    from parkour.errors import JobError
 
     try:
         run(a.checkpoint, xis, a.attempts, C.parse_overrides(a.overrides), a.out_dir, settings, tasks)

@@ -50,12 +50,10 @@ def validate_shard(shard, where: str = "shard") -> None:
 
 def save_shard(shard: dict, path) -> None:
     """Atomic (a temporary file, then a rename): a run killed mid-write leaves no half shard that resume would skip."""
-    from pathlib import Path
+    from parkour.fileio import atomic_torch_save
 
     validate_shard(shard, str(path))
-    tmp = Path(path).with_suffix(".tmp")
-    torch.save({k: v.detach().cpu() for k, v in shard.items()}, tmp)
-    tmp.replace(path)
+    atomic_torch_save({k: v.detach().cpu() for k, v in shard.items()}, path)
 
 
 def merge_shards(shards: list[dict]) -> list[dict]:

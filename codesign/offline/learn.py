@@ -17,12 +17,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from codesign.offline.policy import KINDS
 from codesign.space import CodesignError
-
-
-def _atomic_save(obj, path: Path) -> None:
-    tmp = path.with_suffix(".tmp")
-    torch.save(obj, tmp)
-    tmp.replace(path)
+from parkour.fileio import atomic_torch_save
 
 
 def learner_config(cfg: DictConfig):
@@ -86,7 +81,7 @@ def learn(cfg: DictConfig, out_dir: Path, shard_paths: list[Path], log=print) ->
         f"state {ds.state_dim}, action {ds.action_dim}, {total} steps on {device}")
 
     def save():
-        _atomic_save({"learner": holder.state_dict(), "rng": gen.get_state(), "step": step}, state_path)
+        atomic_torch_save({"learner": holder.state_dict(), "rng": gen.get_state(), "step": step}, state_path)
 
     from torch.utils.tensorboard import SummaryWriter
 
@@ -124,7 +119,7 @@ def learn(cfg: DictConfig, out_dir: Path, shard_paths: list[Path], log=print) ->
     q = float(oc.target_return_quantile)
     target = float(torch.quantile(returns.float().cpu(), q)) if returns.numel() else 0.0
     meta = json.loads((out_dir / "meta.json").read_text())
-    _atomic_save({"offline_kind": kind, "learner": asdict(lc), "state_dim": ds.state_dim,
+    atomic_torch_save({"offline_kind": kind, "learner": asdict(lc), "state_dim": ds.state_dim,
                   "action_dim": ds.action_dim, "target_return": target, "steps": step, "task": meta["task"],
                   "morphologies": meta["morphologies"], "generalist": meta["generalist"],
                   **_policy_state(kind, holder)}, model_path)

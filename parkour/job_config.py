@@ -1,0 +1,165 @@
+"""A job's config: composing it (Hydra), the overrides a resumed run keeps, checking its values and ξ before anything
+is built, and the process-wide settings it implies (torch threads / TF32, seeds).
+
+Named job_config rather than config: codesign.config composes the co-design configs.
+"""
+
+from __future__ import annotations
+
+import json
+import random
+import re
+from pathlib import Path
+
+import numpy as np
+import torch
+from hydra import compose, initialize_config_dir
+from hydra.errors import HydraException
+from omegaconf import DictConfig, OmegaConf, open_dict
+
+from parkour.distributed import DistributedError, rank_info
+from parkour.errors import JobError, one_line
+
+REPO = Path(__file__).resolve().parents[1]
+CONF_DIR = REPO / "conf"
+# What a resumed run may change on the command line (where it runs, how long, how fast; not what it learns: the
+# CUDA graphs of the rollout policy step, of the update, of the terrain-box writes and of the resets replay the same
+# computation); everything else comes from the run dir's saved overrides.
+RESUME_MUTABLE = ("device", "runner.max_iterations", "runner.save_interval", "torch_threads", "cuda_tf32",
+                  "algo.cuda_graph_update", "algo.cuda_graph_act", "env.terrain.boxes_in_graph", "env.reset_in_graph")
+# Overrides that locate the run rather than configure it.
+RUN_LOCATION_KEYS = ("resume", "hydra.run.dir")
+
+
+def compose_job(job: str, overrides: list[str]) -> tuple[DictConfig, Path]:
+    """Compose conf/<job>.yaml with command-line overrides; return (cfg without the hydra node, run dir)."""
+    try:
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name=job):
+            cfg = compose(config_name=job, overrides=list(overrides), return_hydra_config=True)
+        run_dir = Path(str(cfg.hydra.run.dir))
+    except HydraException as e:
+        raise JobError(one_line(e)) from None
+    with open_dict(cfg):
+        del cfg["hydra"]
+    return cfg, run_dir
+
+
+# --------------------------------------------------------------------------------------------------- resumed runs
+def _override_key(override: str) -> str:
+    return override.split("=", 1)[0].lstrip("+~")
+
+
+def resume_overrides(run_dir: Path, overrides: list[str]) -> list[str]:
+    """The overrides a resumed run is composed with: the saved ones, plus the few that may change (RESUME_MUTABLE).
+
+    Any other override that is not already among the saved ones is an error: a resumed run must stay the run it was.
+    """
+    saved_file = run_dir / "overrides.json"
+    if not saved_file.is_file():
+        raise JobError(f"resume=true but {run_dir} has no overrides.json (not a run dir of this project)")
+    saved = json.loads(saved_file.read_text())
+    extra = [o for o in overrides if _override_key(o) not in RUN_LOCATION_KEYS and o not in saved]
+    bad = [o for o in extra if _override_key(o) not in RESUME_MUTABLE]
+    if bad:
+        raise JobError(
+            f"resume=true continues the run saved in {run_dir} (overrides {saved}); {bad[0]!r} would change it "
+            f"(only {', '.join(RESUME_MUTABLE)} may change)"
+        )
+    changed = {_override_key(o) for o in extra}
+    return [o for o in saved if _override_key(o) not in changed] + extra
+
+
+# ------------------------------------------------------------------------------------------------------ validation
+def validate_morphology(cfg: DictConfig, required: bool) -> np.ndarray | None:
+    """cfg.morphology.xi as a checked (4,) array (None if unset and not required)."""
+    from envs.morphology import MorphologyError, validate_xi
+
+    xi = cfg.morphology.get("xi")
+    if xi is None:
+        if required:
+            raise JobError(f"{cfg.job} needs a morphology: pass morphology.xi=[a,b,c,d]")
+        return None
+    try:
+        values = OmegaConf.to_container(xi) if OmegaConf.is_config(xi) else xi
+        return validate_xi(values, bounds=tuple(cfg.morphology.bounds))
+    except MorphologyError as e:
+        raise JobError(one_line(e)) from None
+
+
+def _checked_device(device: str) -> None:
+    """cpu, or a CUDA device this machine has (torchrun's ranks are checked by parkour.distributed.configure)."""
+    try:
+        if rank_info().distributed:
+            return
+    except DistributedError as e:
+        raise JobError(str(e)) from None
+    if device == "cpu":
+        return
+    m = re.fullmatch(r"cuda(?::(\d+))?", device)
+    if m is None:
+        raise JobError(f"device must be cpu, cuda or cuda:N, got {device!r}")
+    if not torch.cuda.is_available():
+        raise JobError(f"device={device} but torch sees no CUDA device here (CPU build of torch, or no GPU "
+                       "visible): pass device=cpu")
+    index, count = int(m.group(1) or 0), torch.cuda.device_count()
+    if index >= count:
+        raise JobError(f"device={device} but only {count} CUDA device(s) are visible (cuda:0 ... cuda:{count - 1})")
+
+
+def validate_job_config(cfg: DictConfig) -> None:
+    """Check the values a job reads (types, ranges, the device, ξ) right after composing, before anything is built
+    or written: a bad one would otherwise surface as a traceback from the env or the runner, some of them after
+    the run dir was made."""
+    from envs.morphology import MorphologyError, validate_bounds
+
+    def value(key: str):
+        try:
+            return OmegaConf.select(cfg, key, throw_on_missing=True)
+        except Exception as e:  # a missing value (???) or an interpolation that does not resolve
+            raise JobError(f"{key}: {one_line(e)}") from None
+
+    def integer(key: str, low: int, high: int | None = None) -> None:
+        v = value(key)
+        if isinstance(v, bool) or not isinstance(v, int) or v < low or (high is not None and v > high):
+            span = f"in [{low}, {high}]" if high is not None else f">= {low}"
+            raise JobError(f"{key} must be an integer {span}, got {v!r}")
+
+    integer("env.num_envs", 1)
+    if cfg.get("job") != "evaluate":  # evaluation does not train
+        integer("runner.max_iterations", 1)
+    integer("seed", 0, 2**32 - 1)  # numpy's seed range
+    if value("torch_threads") is not None:
+        integer("torch_threads", 1)
+    _checked_device(str(value("device")))
+    try:
+        validate_bounds(value("morphology.bounds"))
+    except MorphologyError as e:
+        raise JobError(one_line(e)) from None
+    validate_morphology(cfg, required=False)
+
+
+def with_xi(cfg: DictConfig, xi) -> DictConfig:
+    """A copy of cfg with morphology.xi set (identical robots)."""
+    out = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
+    out.morphology.xi = None if xi is None else [float(v) for v in np.asarray(xi, dtype=float).ravel()]
+    return out  # type: ignore[return-value]
+
+
+# ----------------------------------------------------------------------------------------------- process settings
+def configure_torch(cfg: DictConfig) -> None:
+    """cfg.torch_threads (null: torch's default).  On a CPU shared with other processes, 1 thread avoids OpenMP
+    spin-waiting: measured 2.6 ms vs 33 ms for one 768x660x32 linear forward+backward on 2 loaded cores."""
+    n = cfg.get("torch_threads")
+    if n:
+        torch.set_num_threads(int(n))
+    # cfg.cuda_tf32: TF32 tensor cores for fp32 matmuls/convolutions on CUDA (10-bit mantissa products, fp32
+    # accumulation), as Isaac Lab's rsl-rl scripts set it; the CPU backend is left alone.
+    tf32 = bool(cfg.get("cuda_tf32", False))
+    torch.backends.cuda.matmul.allow_tf32 = tf32
+    torch.backends.cudnn.allow_tf32 = tf32
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)

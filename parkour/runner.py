@@ -1,0 +1,168 @@
+"""The rsl-rl runner of a job: ParkourRunner (job metadata in every checkpoint, atomic saves, progress lines),
+its fallback log writer, building it from a job config, and the policies it hands out (inference, export).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig
+
+from rsl_rl.runners import OnPolicyRunner
+from rsl_rl.utils.log_writer import LogWriter
+from parkour.checkpoints import adopt_checkpoint_layout, check_compatible
+from parkour.errors import JobError, one_line
+from parkour.fileio import atomic_torch_save
+from parkour.train_cfg import build_train_cfg
+
+META_FORMAT = "parkour-codesign/1"
+
+
+def episode_weighted_logs(steps: list[dict], per_step, count_key: str = "episodes_done") -> list[dict]:
+    """One iteration's ``extras["log"]`` dicts as one, the per-episode keys averaged over episodes, not steps.
+
+    Why: rsl-rl's logger averages each key over the steps of an iteration, every step alike. The parkour env's
+    per-episode keys (rewards, falls, waypoints) are means over the episodes that ended in the step, and with
+    ``env.reset_in_graph`` a step in which none ended logs zeros. Averaged step by step they are pulled toward 0
+    whenever some steps end no episode (a few hundred robots, the start of a run). Here each step is weighted by
+    its ``count_key``, which gives the mean over every episode of the iteration; the keys in ``per_step`` (means
+    over the robots, e.g. the terrain level) keep rsl-rl's mean over steps. Logs without ``count_key`` pass as
+    they are."""
+    steps = [s for s in steps if s]
+    if not steps or any(count_key not in s for s in steps):
+        return steps
+    stack = lambda k: torch.stack([torch.as_tensor(s[k], dtype=torch.float32).reshape(()) for s in steps])  # noqa: E731
+    n = stack(count_key)
+    total = float(n.sum())  # one sync per iteration, at log time
+    out = {}
+    for k in dict.fromkeys(k for s in steps for k in s):
+        if any(k not in s for s in steps):
+            continue
+        if k == count_key:
+            out[k] = n.mean()
+        elif k in per_step:
+            out[k] = stack(k).mean()
+        elif total > 0:  # no episode ended in the whole iteration: nothing to average, so nothing is logged
+            out[k] = (stack(k) * n).sum() / total
+    return [out]
+
+
+class ParkourRunner(OnPolicyRunner):
+    """OnPolicyRunner that embeds job metadata in every checkpoint, saves atomically (a kill mid-save never leaves
+    a truncated model_<it>.pt for resume to trip on) and appends one progress line per iteration."""
+
+    def __init__(self, env, train_cfg: dict, log_dir: str | None, device: str, meta: dict, job: str = "train"):
+        super().__init__(env, train_cfg, log_dir=log_dir, device=device)
+        obs = env.get_observations()
+        self.meta = dict(meta, obs_dims={k: int(v.shape[-1]) for k, v in obs.items()},
+                         num_actions=int(env.num_actions), obs_groups=self.cfg["obs_groups"])
+        self.job = job
+        self.progress: list[dict] = []
+        self._log = self.logger.log
+        self.logger.log = self._log_and_record  # type: ignore[method-assign]
+
+    def save(self, path: str, infos: dict | None = None) -> None:
+        saved = self.alg.save()
+        saved["iter"] = self.current_learning_iteration
+        if hasattr(self.env, "curriculum_state"):  # terrain levels: a resumed run goes on climbing from there
+            saved["env_state"] = self.env.curriculum_state()
+        saved["infos"] = self.meta if infos is None else infos
+        atomic_torch_save(saved, path)
+        self.logger.save_model(path, self.current_learning_iteration)  # type: ignore[arg-type]
+
+    def _log_and_record(self, **kw) -> None:
+        per_step = getattr(self.env, "LOG_PER_STEP_KEYS", None)
+        if per_step is not None:  # ep_extras stays empty where rsl-rl has no writer (other ranks)
+            self.logger.ep_extras[:] = episode_weighted_logs(self.logger.ep_extras, per_step)
+        # the iteration's episode means (rsl-rl clears ep_extras in log): rewards per term, falls, levels per type
+        episode = {k: float(torch.as_tensor(v, dtype=torch.float32).mean())
+                   for k, v in (self.logger.ep_extras[0].items() if len(self.logger.ep_extras) == 1 else ())}
+        self._log(**kw)
+        buffers = self.logger.step_buffers
+        mean = lambda key: float(np.mean(buffers[key])) if key in buffers and len(buffers[key]) else None  # noqa: E731
+        row = {
+            "it": kw["it"],
+            "mean_reward": mean("Training/mean_reward"),
+            "mean_episode_length": float(np.mean(self.logger.length_buffer)) if self.logger.length_buffer else None,
+            "discounted_return_gamma": mean("Training/discounted_return_gamma"),
+            "collect_s": kw["collect_time"],
+            "learn_s": kw["learn_time"],
+            **{f"loss/{k}": float(v) for k, v in kw["loss_dict"].items()},
+            **{k: float(v) for k, v in kw["stats_dict"].items()},
+            **{f"episode/{k}": v for k, v in episode.items()},
+        }
+        self.progress.append(row)
+        if self.logger.log_dir is not None:
+            with open(Path(self.logger.log_dir) / "progress.jsonl", "a") as f:
+                f.write(json.dumps(row) + "\n")
+        r = "n/a" if row["mean_reward"] is None else f"{row['mean_reward']:.3f}"
+        levels = " ".join(f"{k[6:]} {v:.1f}" for k, v in episode.items() if k.startswith("level/"))
+        where = f" | levels {levels} | parked {episode['parked']:.0%}" if levels and "parked" in episode else ""
+        print(f"[{self.job}] it {kw['it'] + 1}/{kw['total_it']} episode reward {r} "
+              f"collect {kw['collect_time']:.2f}s learn {kw['learn_time']:.2f}s{where}", flush=True)
+
+
+class ScalarsJsonlWriter(LogWriter):
+    """Fallback rsl-rl log writer (scalars.jsonl in the run dir) where the tensorboard package is not installed.
+
+    Also importable as ``parkour.jobs:ScalarsJsonlWriter``, the class path runs made before parkour.runner existed
+    name it by."""
+
+    def __init__(self, log_dir: str):
+        Path(log_dir).mkdir(parents=True, exist_ok=True)
+        self._file = open(Path(log_dir) / "scalars.jsonl", "a")
+
+    def add_scalar(self, tag: str, scalar_value: float, global_step: int) -> None:
+        self._file.write(json.dumps({"tag": tag, "value": float(scalar_value), "step": int(global_step)}) + "\n")
+
+    def stop(self) -> None:
+        self._file.flush()
+
+
+def build_runner(env, cfg: DictConfig, log_dir: Path | None) -> ParkourRunner:
+    train_cfg = build_train_cfg(cfg.algo, cfg.runner, run_name=f"{cfg.job}:{cfg.algo.name}:{cfg.task.name}")
+    if train_cfg.get("logger", "tensorboard") == "tensorboard" and importlib.util.find_spec("tensorboard") is None:
+        print("[train] tensorboard is not installed: scalars go to <run dir>/scalars.jsonl", flush=True)
+        train_cfg["logger"] = {"class_name": "parkour.runner:ScalarsJsonlWriter"}
+    meta = {
+        "format": META_FORMAT,
+        "job": cfg.job,
+        "algo": cfg.algo.name,
+        "algo_class": cfg.algo.class_name,
+        "task": cfg.task.name,
+        "dr": cfg.dr.mode,
+        "xi": None if cfg.morphology.get("xi") is None else [float(v) for v in cfg.morphology.xi],
+    }
+    try:
+        return ParkourRunner(env, train_cfg, None if log_dir is None else str(log_dir), cfg.device, meta, cfg.job)
+    except (TypeError, ValueError) as e:  # unknown algorithm kwarg, bad obs group, ...
+        raise JobError(f"cannot build the {cfg.algo.name} learner: {one_line(e)}") from None
+
+
+def inference_policy(env, cfg: DictConfig, ckpt: dict, path):
+    """The deterministic actor of a read checkpoint (``path`` for error messages) on env's device; the critic and
+    optimizer are not loaded. ``policy(obs, stochastic_output=True)`` samples from its Gaussian instead."""
+    runner = build_runner(env, adopt_checkpoint_layout(cfg, ckpt), None)
+    check_compatible(ckpt, path, runner, need_critic=False)
+    runner.alg.load(ckpt, {"actor": True, "critic": False, "optimizer": False, "iteration": False}, strict=True)
+    return runner.get_inference_policy(device=str(env.device))
+
+
+def export_policy(runner: ParkourRunner, run_dir: Path, export_cfg) -> dict:
+    """TorchScript and ONNX copies of the final actor (normalizer included) under run_dir/exported/."""
+    out = {}
+    folder = run_dir / "exported"
+    if export_cfg.get("jit", True):
+        runner.export_policy_to_jit(str(folder), "policy.pt")
+        out["jit"] = str(folder / "policy.pt")
+    if export_cfg.get("onnx", True):
+        try:
+            runner.export_policy_to_onnx(str(folder), "policy.onnx")
+            out["onnx"] = str(folder / "policy.onnx")
+        except ImportError as e:  # onnx / onnxscript not installed (e.g. a bare GPU machine): keep the JIT export
+            print(f"[export] ONNX export skipped: {one_line(e)}", flush=True)
+    return out
