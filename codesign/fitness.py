@@ -57,7 +57,7 @@ class EnvCache:
     Building a ParkourEnv (terrain, Newton model, MuJoCo-Warp solver) takes ~20 s on CPU, longer than a short
     evaluation; parkour.api accepts an env and sets the candidate's ξ in place. Reuse must not leak one candidate's
     state into the next (curriculum levels, push timer, random generator), so the state right after the build is
-    snapshotted and put back before every use (codesign.experiments.common.EnvSnapshot); after a failure the env is
+    snapshotted and put back before every use (ParkourEnv.snapshot / restore); after a failure the env is
     dropped and rebuilt.
     """
 
@@ -65,16 +65,16 @@ class EnvCache:
         self._envs: dict[str, tuple] = {}
 
     def get(self, role: str, cfg: DictConfig, xi):
-        from codesign.experiments.common import EnvSnapshot, build_env
+        from codesign.experiments.common import build_env
 
         if role not in self._envs:
             from parkour.job_config import seed_everything
 
             seed_everything(int(cfg.seed))  # as parkour.api does before its own build: same robots, same DR draws
             env = build_env(cfg, xi)
-            self._envs[role] = (env, EnvSnapshot(env))
+            self._envs[role] = (env, env.snapshot())
         env, snap = self._envs[role]
-        snap.restore(env)
+        env.restore(snap)
         return env
 
     def drop(self, role: str) -> None:

@@ -7,7 +7,7 @@ import numpy as np
 from codesign.space import CodesignError, SearchSpace
 
 
-def grid_values(spec, limits=(0.6, 1.4)) -> np.ndarray:
+def grid_values(spec, limits) -> np.ndarray:
     try:
         lo, hi, n = float(spec[0]), float(spec[1]), int(spec[2])
     except (TypeError, ValueError, IndexError):

@@ -142,7 +142,7 @@ def _evaluate_method(checkpoint) -> str:
 
 def run_heatmap(cfg: DictConfig, fitness: Callable | None = None, log: Callable[[str], None] = print) -> Path:
     hm = cfg.heatmap
-    values = grid_values(hm.grid, hm.get("limits") or (0.6, 1.4))
+    values = grid_values(hm.grid, hm.limits)
     finetune = bool(hm.finetune)
     method = "ours" if finetune else _evaluate_method(cfg.get("checkpoint"))
     checkpoint = resolve_checkpoint(cfg, method)

@@ -46,7 +46,7 @@ def prepare(cfg: DictConfig):
     method = str(cd.method)
     if method not in METHODS:
         raise CodesignError(f"codesign.method must be one of {list(METHODS)}, got {method!r}")
-    space = SearchSpace.from_bounds(cfg.morphology.bounds, limits=cd.get("limits") or (0.6, 1.4))
+    space = SearchSpace.from_bounds(cfg.morphology.bounds, limits=cd.limits)
     settings = LoopSettings(n_trials=int(cd.n_trials), n_init=int(cd.n_init), q=int(cd.q),
                             workers=int(cd.get("workers", 1)), seed=int(cfg.get("seed", 0)),
                             max_consecutive_failures=int(cd.get("max_consecutive_failures", 0))).check()

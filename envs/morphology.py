@@ -143,6 +143,12 @@ def validate_xi_batch(xi, bounds=DEFAULT_BOUNDS) -> np.ndarray:
     return arr
 
 
+def sample_xi(rng: np.random.Generator, n: int, bounds) -> np.ndarray:
+    """(n, 4) morphologies ξ ~ U(bounds)^4 drawn from ``rng`` (Spatial-DR, the experiments' random ξ)."""
+    lo, hi = float(bounds[0]), float(bounds[1])
+    return rng.uniform(lo, hi, size=(int(n), 4))
+
+
 def validate_bounds(bounds) -> tuple[float, float]:
     try:
         lo, hi = (float(b) for b in bounds)

@@ -69,7 +69,7 @@ def initial_xi(cfg, n: int, rng: np.random.Generator) -> np.ndarray:
         return np.repeat(morph.validate_xi(list(cfg.morphology.xi), bounds)[None], n, axis=0)
     mode = str(cfg.dr.mode)
     if mode == "spatial":
-        return rng.uniform(bounds[0], bounds[1], size=(n, 4))
+        return morph.sample_xi(rng, n, bounds)
     if mode == "none":
         return np.ones((n, 4))
     if mode == "temporal":
@@ -346,8 +346,8 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
     def resample_morphology(self, env_ids=None) -> TensorDict:
         """Spatial-DR on request: new ξ ~ U(bounds) for worlds env_ids (default all), in place; returns obs."""
         k = self.num_envs if env_ids is None else len(torch.as_tensor(env_ids).reshape(-1))
-        lo, hi = morph.validate_bounds(self.cfg.morphology.bounds)
-        return self.set_morphology(self._rng.uniform(lo, hi, size=(k, 4)), env_ids)
+        bounds = morph.validate_bounds(self.cfg.morphology.bounds)
+        return self.set_morphology(morph.sample_xi(self._rng, k, bounds), env_ids)
 
     def curriculum_state(self) -> dict:
         """What a resumed training run needs to continue the terrain curriculum where it stopped (every robot's
@@ -355,6 +355,26 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
         every checkpoint. The rest of the env is rebuilt identically from the config and seed."""
         return {"terrain_levels": self.terrain_levels.cpu().clone(), "terrain_cols": self.terrain_cols.cpu().clone(),
                 "common_step_counter": int(self.common_step_counter)}
+
+    # dynamics that dr.physical.resample_on_reset redraws at resets
+    SNAPSHOT_DYNAMICS = ("friction", "added_mass", "com_offset", "motor_strength")
+
+    def snapshot(self) -> dict:
+        """What an evaluation changes and the next one must not inherit: every robot's tile, the push counter, the
+        env's random generator (commands, pushes, spawn yaw) and the robots' dynamics. ``restore`` puts it back, so
+        evaluations of a reused env start from the same robots, tiles, commands and pushes as from a fresh build."""
+        return {"levels": self.terrain_levels.clone(), "cols": self.terrain_cols.clone(),
+                "counter": int(self.common_step_counter), "gen": self._gen.get_state(),
+                "dynamics": {k: getattr(self.sim, k).clone() for k in self.SNAPSHOT_DYNAMICS}}
+
+    def restore(self, snap: dict) -> None:
+        """Put back a ``snapshot()`` (the worlds are not reset: the caller's next ``reset`` starts from it)."""
+        self.terrain_levels.copy_(snap["levels"])
+        self.terrain_cols.copy_(snap["cols"])
+        self.common_step_counter = snap["counter"]
+        self._gen.set_state(snap["gen"])
+        if any(not torch.equal(getattr(self.sim, k), v) for k, v in snap["dynamics"].items()):
+            self.sim.set_dynamics(None, **snap["dynamics"])
 
     def load_curriculum_state(self, state: dict) -> TensorDict:
         """Put every robot back on the level and column of ``state`` (from curriculum_state) and start new episodes

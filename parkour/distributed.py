@@ -118,8 +118,9 @@ def rank_seed(seed: int, info: RankInfo) -> int:
 
 def spatial_design(seed: int, total: int, bounds) -> np.ndarray:
     """The single-process Spatial-DR draw of ``total`` robots: the same call as ParkourEnv.initial_xi."""
-    lo, hi = float(bounds[0]), float(bounds[1])
-    return np.random.default_rng(int(seed)).uniform(lo, hi, size=(int(total), 4))
+    from envs.morphology import sample_xi
+
+    return sample_xi(np.random.default_rng(int(seed)), total, bounds)
 
 
 def spatial_shard(seed: int, num_envs: int, info: RankInfo, bounds) -> np.ndarray:

@@ -32,7 +32,7 @@ def _cfg(generalist, out_dir, *extra):
 
 
 def test_typical_morphologies_are_the_two_diagonals_without_the_centre():
-    xis = offline_run.typical_morphologies([0.6, 1.4, 9])
+    xis = offline_run.typical_morphologies([0.6, 1.4, 9], (0.6, 1.4))
     assert xis.shape == (16, 4)  # the paper's 16 typical morphologies
     front, hind = xis[:, 0], xis[:, 2]
     assert np.allclose(xis[:, 0], xis[:, 1]) and np.allclose(xis[:, 2], xis[:, 3])
@@ -40,7 +40,7 @@ def test_typical_morphologies_are_the_two_diagonals_without_the_centre():
     assert on_diag.all()
     assert not (np.isclose(front, 1.0) & np.isclose(hind, 1.0)).any()
     assert len({tuple(np.round(x, 6)) for x in xis}) == 16
-    assert offline_run.typical_morphologies([0.6, 1.4, 3]).shape == (4, 4)  # the corners
+    assert offline_run.typical_morphologies([0.6, 1.4, 3], (0.6, 1.4)).shape == (4, 4)  # the corners
 
 
 def test_td3bc_pipeline_resumes_and_gives_an_evaluable_policy(generalist, tmp_path):

@@ -13,7 +13,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-import torch
 import yaml
 
 from parkour.fileio import atomic_write_json
@@ -67,33 +66,20 @@ def build_env(cfg, xi):
 
 
 class EnvSnapshot:
-    """The env state an evaluation may change and that must not carry over to the next one."""
-
-    DYNAMICS = ("friction", "added_mass", "com_offset", "motor_strength")
+    """The env state an evaluation may change and that must not carry over to the next one (ParkourEnv.snapshot)."""
 
     def __init__(self, env):
-        self.levels = env.terrain_levels.clone()
-        self.cols = env.terrain_cols.clone()
-        self.counter = int(env.common_step_counter)
-        gen = getattr(env, "_gen", None)  # the env's torch generator (commands, pushes, yaw); no public accessor yet
-        self.gen_state = None if gen is None else gen.get_state()
-        self.dynamics = {k: getattr(env.sim, k).clone() for k in self.DYNAMICS}
+        self._snap = env.snapshot()
 
     def restore(self, env) -> None:
-        env.terrain_levels.copy_(self.levels)
-        env.terrain_cols.copy_(self.cols)
-        env.common_step_counter = self.counter
-        if self.gen_state is not None:
-            env._gen.set_state(self.gen_state)
-        changed = any(not torch.equal(getattr(env.sim, k), v) for k, v in self.dynamics.items())
-        if changed:  # only with dr.physical.resample_on_reset: put the build-time dynamics back
-            env.sim.set_dynamics(None, **self.dynamics)
+        env.restore(self._snap)
 
 
 def sample_xi(n: int, bounds, seed: int) -> np.ndarray:
     """n morphologies ξ ~ U(bounds)^4 from their own seeded generator (the same for every policy)."""
-    lo, hi = float(bounds[0]), float(bounds[1])
-    return np.random.default_rng(int(seed)).uniform(lo, hi, size=(int(n), 4))
+    from envs.morphology import sample_xi as draw
+
+    return draw(np.random.default_rng(int(seed)), n, bounds)
 
 
 def parse_labelled(items: list[str], what: str = "--checkpoint") -> list[tuple[str, str]]:

@@ -34,11 +34,11 @@ IDENTITY = ("method", "task", "morphologies", "generalist", "expert_iterations",
             "stochastic")
 
 
-def typical_morphologies(grid) -> np.ndarray:
+def typical_morphologies(grid, limits) -> np.ndarray:
     """The cells on both diagonals of the heatmap's grid, centre excluded (16 of the paper's 9 × 9), as ξ rows."""
     from codesign.grid import cell_xi, grid_values
 
-    v = grid_values(grid)
+    v = grid_values(grid, limits)
     n = len(v)
     cells = sorted({(i, i) for i in range(n)} | {(i, n - 1 - i) for i in range(n)})
     if n % 2:
@@ -46,12 +46,15 @@ def typical_morphologies(grid) -> np.ndarray:
     return np.array([cell_xi(v[f], v[h]) for h, f in cells])
 
 
-def _morphologies(oc) -> np.ndarray:
+def _morphologies(oc, bounds) -> np.ndarray:
     from envs.morphology import validate_xi_batch
 
-    xis = np.asarray(oc.morphologies, dtype=float) if oc.get("morphologies") else typical_morphologies(oc.grid)
+    if oc.get("morphologies"):
+        xis = np.asarray(oc.morphologies, dtype=float)
+    else:
+        xis = typical_morphologies(oc.grid, bounds)
     try:
-        return validate_xi_batch(np.atleast_2d(xis), (0.6, 1.4))
+        return validate_xi_batch(np.atleast_2d(xis), bounds)
     except ValueError as e:
         raise CodesignError(f"offline.morphologies: {e}") from None
 
@@ -141,7 +144,7 @@ def main_job(cfg: DictConfig, log=print) -> Path:
         raise CodesignError(f"offline.method must be one of {list(KINDS)}, got {oc.method!r}")
     learner_config(cfg)
     generalist = resolve_checkpoint(cfg, "online_pcodp")
-    xis = _morphologies(oc)
+    xis = _morphologies(oc, tuple(cfg.morphology.bounds))
     out_dir = Path(str(cfg.get("out_dir") or f"runs/offline/{cfg.task.name}-{oc.method}")).expanduser().resolve()
     claim(out_dir, _meta(cfg, generalist, xis), bool(cfg.get("resume", True)))
     OmegaConf.save(cfg, out_dir / "config.yaml")
