@@ -133,6 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     checkpoint, overrides = args[0], args[1:]
     try:
         cfg, run_dir = jobs.compose_job("diagnose", overrides)
+        jobs.validate_job_config(cfg)
         target = Path(cfg.diagnose.out_json) if cfg.diagnose.out_json else run_dir / "diagnose.json"
         jobs.claim_run_dir(run_dir, resume=False)
         if target.exists():

@@ -125,7 +125,7 @@ def validate_job_config(cfg: DictConfig) -> None:
             raise JobError(f"{key} must be an integer {span}, got {v!r}")
 
     integer("env.num_envs", 1)
-    if cfg.get("job") != "evaluate":  # evaluation does not train
+    if cfg.get("job") in ("pretrain", "finetune"):  # the jobs that train
         integer("runner.max_iterations", 1)
     integer("seed", 0, 2**32 - 1)  # numpy's seed range
     if value("torch_threads") is not None:

@@ -189,6 +189,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         cfg, run_dir = jobs.compose_job("play", args)
+        jobs.validate_job_config(cfg)
         jobs.claim_run_dir(run_dir, resume=False)
         play(cfg, run_dir)
     except (jobs.JobError, MorphologyError, render.RenderError) as e:

@@ -55,6 +55,9 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path):
     assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and "checkpoint not found" in r.stderr
     r = _run(GENERALIST, "diagnose.tiles=everywhere", f"hydra.run.dir={tmp_path / 'run2'}")
     assert r.returncode == 2 and "diagnose.tiles" in r.stderr
+    r = _run(GENERALIST, "env.num_envs=abc", f"hydra.run.dir={tmp_path / 'run3'}")
+    assert r.returncode == 2 and "env.num_envs" in r.stderr and r.stderr.strip().count("\n") == 0
+    assert not (tmp_path / "run3").exists()
 
 
 def test_diagnose_reports_every_tile_type_of_the_shipped_generalist(tmp_path):

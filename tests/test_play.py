@@ -63,6 +63,8 @@ def test_gif_and_strip_are_written(played):
     (["checkpoint=/no/such/model.pt"], "checkpoint not found"),
     ([f"checkpoint={GENERALIST}", "play.xi=[[1,1,1,2.5]]"], "outside"),
     ([f"checkpoint={GENERALIST}", "play.tile_type=stairs"], "play.tile_type"),
+    ([f"checkpoint={GENERALIST}", "seed=abc"], "seed"),
+    ([f"checkpoint={GENERALIST}", "play.width=101"], "play.width"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, args, message):
     r = _play(*args, f"hydra.run.dir={tmp_path / 'run'}")
