@@ -6,8 +6,8 @@ the optimizer state, which is two thirds of the file and which fine-tuning never
 ``MODEL_CARD.md``: config, iterations, training time, device, and the evaluation sections given with ``--section``
 (markdown files, e.g. the jump ladder's ``ladder.md``), appended in order.
 
-A run resumed from a shipped checkpoint (a new leg of a long pre-training) only logged its own iterations:
-``--earlier checkpoints/generalist`` puts the earlier legs' scalars (that dir's ``scalars.csv``, the rows before this
+A run resumed from a shipped checkpoint (one stage of a long pre-training) only logged its own iterations:
+``--earlier checkpoints/generalist`` puts the earlier stages' scalars (that dir's ``scalars.csv``, the rows before this
 run's first iteration) in front of this run's, so the CSV, the reward curve and the card's training time cover the
 whole run. ``--earlier`` may be the ``--out`` dir itself: it is read before anything is written.
 """
@@ -59,8 +59,8 @@ def read_wide(path: Path) -> tuple[list[str], list[dict]]:
 
 
 def merge_earlier(earlier: tuple[tuple, tuple | None], out_csv: Path) -> float:
-    """Put the earlier legs' rows (those before this leg's first step) in front of out_csv's, columns united; the
-    ".time" CSV is concatenated (its seconds restart with every leg). Returns the earlier legs' training seconds."""
+    """Put the earlier stages' rows (those before this stage's first step) in front of out_csv's, columns united; the
+    ".time" CSV is concatenated (its seconds restart with every stage). Returns the earlier stages' training seconds."""
     (head_e, rows_e), time_e = earlier
     head, rows = read_wide(out_csv)
     first = min((int(r["step"]) for r in rows), default=math.inf)
@@ -163,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--device-name", default="unknown device", help="the device it trained on, for the card")
     ap.add_argument("--section", type=Path, action="append", default=[], help="markdown appended to the card")
     ap.add_argument("--earlier", type=Path, default=None,
-                    help="a shipped dir whose scalars.csv holds the earlier legs of this run (may be --out)")
+                    help="a shipped dir whose scalars.csv holds the earlier stages of this run (may be --out)")
     a = ap.parse_args(argv)
     try:
         out = ship(a.run_dir, a.out, a.iteration, a.device_name, a.section, a.earlier)

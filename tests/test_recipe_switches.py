@@ -132,3 +132,22 @@ def test_a_checkpoint_keeps_the_actor_inputs_it_was_trained_on():
     assert list(cfg.runner.obs_groups.actor) == ["policy", "privileged"]           # the caller's cfg is untouched
     same = {"infos": {"obs_groups": OmegaConf.to_container(cfg.runner.obs_groups)}}
     assert jobs.adopt_checkpoint_layout(cfg, same) is cfg
+
+
+def test_the_actor_reads_the_groups_runner_obs_groups_names():
+    """runner.obs_groups.actor: [policy, privileged] (the paper's s_t, default) feeds e'_t and e_t to the actor,
+    [policy] only proprioception, scan and history; the critic reads [critic] either way."""
+    from parkour.runner import build_runner
+
+    cfg = jobs.compose_job("pretrain", ["experiment=smoke", f"env.num_envs={N}"])[0]
+    env = ParkourEnv(cfg, "cpu")
+    obs = env.get_observations()
+    sizes = {}
+    for actor in (["policy", "privileged"], ["policy"]):
+        c = OmegaConf.merge(cfg, {"runner": {"obs_groups": {"actor": actor}}})
+        runner = build_runner(env, c, None)
+        first = next(m for m in runner.alg.actor.modules() if isinstance(m, torch.nn.Linear))
+        sizes[tuple(actor)] = first.in_features
+        assert runner.meta["obs_groups"]["actor"] == actor
+    assert sizes[("policy",)] == obs["policy"].shape[-1]
+    assert sizes[("policy", "privileged")] == obs["policy"].shape[-1] + obs["privileged"].shape[-1]
