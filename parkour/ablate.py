@@ -6,7 +6,7 @@ the common overrides plus its own. After ``--select-after-s`` seconds (or once e
 mean curriculum level over the obstacle types minus ``parked_weight`` x the fraction of parked robots, averaged over
 the last ``window`` iterations up to the slowest run's latest (conf/experiments/ablate.yaml). DIR/selection.json
 holds the scores; the other runs are stopped (SIGTERM: each saves its last iteration), and the best one trains on
-to its runner.max_iterations (``--keep-all``: all of them do). A stopped or finished run continues with
+to its runner.max_iterations (``--keep-all``: all of them do), or until ``--stop-all-after-s``. A stopped run continues with
 ``python -m parkour.pretrain resume=true hydra.run.dir=DIR/NAME``. Ctrl-C stops every run the same way.
 """
 
@@ -79,6 +79,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--select-after-s", type=float, default=float(st.select_after_s))
     ap.add_argument("--select-at-iteration", type=int, default=None)
     ap.add_argument("--keep-all", action="store_true", help="score, but stop none")
+    ap.add_argument("--stop-all-after-s", type=float, default=None,
+                    help="stop every run this long after the start (a wall-time limit; resume=true continues)")
     a = ap.parse_args(argv)
     names = [n for n, _ in a.variant]
     if len(set(names)) != len(names) or any(not n.replace("_", "").replace("-", "").isalnum() for n in names):
@@ -128,8 +130,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[ablate] scores after {time.monotonic() - t0:.0f} s (best: {best}):\n{table(scores)}", flush=True)
         if not a.keep_all:
             stop([n for n in names if n != best])
-        for p in procs.values():
-            p.wait()
+        while any(p.poll() is None for p in procs.values()):
+            if a.stop_all_after_s is not None and time.monotonic() - t0 >= a.stop_all_after_s:
+                stop(names)
+                print(f"[ablate] stopped every run after {a.stop_all_after_s:.0f} s", flush=True)
+                break
+            time.sleep(float(st.poll_s))
     except KeyboardInterrupt:
         stop(names)
         print("parkour.ablate: interrupted; every run saved its last iteration (resume=true continues it)",

@@ -25,14 +25,16 @@ def test_score_is_levels_minus_parked_over_the_common_window():
 
 
 def test_two_recipes_side_by_side_the_loser_stopped(tmp_path):
-    common = "experiment=smoke env.num_envs=4 runner.max_iterations=30 torch_threads=1"
+    common = "experiment=smoke env.num_envs=4 runner.max_iterations=100000 torch_threads=1"
     r = subprocess.run([sys.executable, "-m", "parkour.ablate", "--out", str(tmp_path / "ab"), "--common", common,
                         "--variant", "ep", "", "--variant", "paper", "env/rewards=paper",
-                        "--select-at-iteration", "3"], cwd=ROOT, capture_output=True, text=True, timeout=600)
+                        "--select-at-iteration", "3", "--stop-all-after-s", "40"], cwd=ROOT, capture_output=True,
+                       text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:] + r.stdout[-2000:]
     sel = json.loads((tmp_path / "ab" / "selection.json").read_text())
     assert set(sel["scores"]) == {"ep", "paper"} and sel["best"] in ("ep", "paper")
     loser = ({"ep", "paper"} - {sel["best"]}).pop()
     its = {n: int(list_checkpoints(tmp_path / "ab" / n)[-1].stem.split("_")[1]) + 1 for n in ("ep", "paper")}
-    assert its[sel["best"]] == 30 and its[loser] < 30                           # stopped, its last iteration saved
+    assert its[loser] >= 3 and its[sel["best"]] > its[loser] + 10       # the loser stopped at the selection
+    assert "stopped every run" in r.stdout
     assert "score" in r.stdout
