@@ -3,7 +3,9 @@ CodesignError."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
+from typing import Callable
 
 from hydra import compose, initialize_config_dir
 from hydra.core.global_hydra import GlobalHydra
@@ -27,3 +29,22 @@ def compose_config(name: str, overrides: list[str] | tuple = ()) -> DictConfig:
         raise CodesignError(" ".join(str(e).split())) from None
     OmegaConf.set_readonly(cfg, False)
     return cfg
+
+
+def cli_main(prog: str, name: str, doc: str, argv, body: Callable[[list[str]], None], interrupted: str) -> int:
+    """The front of the key=value CLIs (codesign.run, codesign.heatmap): ``body(argv)`` composes conf/<name>.yaml and
+    runs; bad input (a CodesignError, an unknown override included) is one line on stderr and exit 2, Ctrl-C one
+    line (``interrupted``) and exit 130."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if any(a in ("-h", "--help") for a in argv):
+        print(doc.strip() + f"\n\nHydra overrides of conf/{name}.yaml (key=value ...).")
+        return 0
+    try:
+        body(argv)
+        return 0
+    except CodesignError as e:
+        print(f"{prog}: error: {' '.join(str(e).split())}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted; {interrupted}", file=sys.stderr)
+        return 130

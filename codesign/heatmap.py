@@ -18,12 +18,13 @@ from typing import Callable
 import numpy as np
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from codesign.config import compose_config
+from codesign.config import cli_main, compose_config
 from codesign.fitness import ParkourFitness
-from codesign.grid import cell_xi, grid_values  # moved there; old names kept
+from codesign.grid import cell_xi, grid_values
 from codesign.loop import CodesignLoop, LoopSettings
 from codesign.record import TrialRecord, finished_trials, load_run
-from codesign.run import checkpoint_path, resolve_checkpoint, task_name
+from codesign.checkpoints import checkpoint_path, resolve_checkpoint
+from codesign.run import task_name
 from codesign.space import CodesignError, SearchSpace
 from parkour.fileio import atomic_open
 
@@ -173,20 +174,9 @@ def run_heatmap(cfg: DictConfig, fitness: Callable | None = None, log: Callable[
 
 def main(argv: list[str] | None = None) -> int:
     """Composed with Hydra's compose API, as codesign.run: bad input is one line on stderr and exit status 2."""
-    argv = sys.argv[1:] if argv is None else list(argv)
-    if any(a in ("-h", "--help") for a in argv):
-        print(__doc__.strip() + "\n\nHydra overrides of conf/heatmap.yaml (key=value ...).")
-        return 0
-    try:
-        run_heatmap(compose_config("heatmap", argv))
-        return 0
-    except CodesignError as e:
-        print(f"codesign.heatmap: error: {' '.join(str(e).split())}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("codesign.heatmap: interrupted; rerun the same command to resume (cells in flight stay pending)",
-              file=sys.stderr)
-        return 130
+    return cli_main("codesign.heatmap", "heatmap", __doc__, argv,
+                    lambda args: run_heatmap(compose_config("heatmap", args)),
+                    "rerun the same command to resume (cells in flight stay pending)")
 
 
 if __name__ == "__main__":

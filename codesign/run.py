@@ -21,9 +21,9 @@ from typing import Callable
 from omegaconf import DictConfig, OmegaConf
 
 from codesign.checkpoints import checkpoint_path, resolve_checkpoint  # noqa: F401  (moved there; old names kept)
-from codesign.config import compose_config
+from codesign.config import cli_main, compose_config
 from codesign.dispatch import build_dispatch
-from codesign.fitness import METHODS, REPO_ROOT, ParkourFitness
+from codesign.fitness import METHODS, ParkourFitness
 from codesign.loop import CodesignLoop, LoopSettings
 from codesign.record import TrialRecord
 from codesign.space import CodesignError, SearchSpace
@@ -123,22 +123,12 @@ def task_overrides(argv: list[str]) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     """Composed with Hydra's compose API rather than ``@hydra.main``, so that bad input (an unknown override
     included) is one line on stderr and exit status 2, as in the parkour jobs."""
-    argv = sys.argv[1:] if argv is None else list(argv)
-    if any(a in ("-h", "--help") for a in argv):
-        print(__doc__.strip() + "\n\nHydra overrides of conf/codesign.yaml (key=value ...).")
-        return 0
-    try:
-        cfg = compose_config("codesign", argv)
-        cfg, overrides = resume_config(cfg, task_overrides(argv))
+    def body(args):
+        cfg, overrides = resume_config(compose_config("codesign", args), task_overrides(args))
         run_codesign(cfg, overrides=overrides)
-        return 0
-    except CodesignError as e:
-        print(f"codesign: error: {' '.join(str(e).split())}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("codesign: interrupted; rerun the same command to resume (trials in flight stay pending)",
-              file=sys.stderr)
-        return 130
+
+    return cli_main("codesign", "codesign", __doc__, argv, body,
+                    "rerun the same command to resume (trials in flight stay pending)")
 
 
 if __name__ == "__main__":
