@@ -6,14 +6,14 @@ the common overrides plus its own. After ``--select-after-s`` seconds (or once e
 mean curriculum level over the obstacle types minus ``parked_weight`` x the fraction of parked robots, averaged over
 the last ``window`` iterations up to the slowest run's latest (conf/experiments/ablate.yaml). DIR/selection.json
 holds the scores; the other runs are stopped (SIGTERM: each saves its last iteration), and the best one trains on
-to its runner.max_iterations (``--keep-all``: all of them do), or until ``--stop-all-after-s``. A stopped run continues with
-``python -m parkour.pretrain resume=true hydra.run.dir=DIR/NAME``. Ctrl-C stops every run the same way.
+to its runner.max_iterations (``--keep-all``: all of them do), or until ``--stop-all-after-s``. A stopped run
+continues with ``python -m parkour.pretrain resume=true hydra.run.dir=DIR/NAME``. Ctrl-C stops every run the same
+way.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import shlex
 import signal
 import subprocess
@@ -24,21 +24,14 @@ from pathlib import Path
 from omegaconf import OmegaConf
 
 from parkour.fileio import atomic_write_json
+from parkour.runlog import progress_rows
 
 SETTINGS = Path(__file__).resolve().parents[1] / "conf" / "experiments" / "ablate.yaml"
 
 
 def read_rows(run_dir: Path) -> list[dict]:
-    p = Path(run_dir) / "progress.jsonl"
-    if not p.is_file():
-        return []
-    rows = []
-    for line in p.read_text().splitlines():
-        try:
-            rows.append(json.loads(line))
-        except json.JSONDecodeError:  # a line being written
-            pass
-    return rows
+    """A run's progress rows so far ([] before its first iteration)."""
+    return progress_rows(run_dir) if (Path(run_dir) / "progress.jsonl").is_file() else []
 
 
 def score(rows_by_run: dict, types, parked_weight: float, window: int) -> dict:

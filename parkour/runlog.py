@@ -17,39 +17,38 @@ import numpy as np
 from parkour.fileio import atomic_open
 
 
-def read_progress(run_dir: Path, metric: str) -> tuple[np.ndarray, np.ndarray]:
-    """(iterations, values) from run_dir/progress.jsonl; rows whose metric is null (no episode finished yet) are
-    skipped. A resumed run may have appended an iteration twice: the last row of an iteration wins."""
+def progress_rows(run_dir: Path, metric: str | None = None) -> list[dict]:
+    """The rows of run_dir/progress.jsonl (with ``metric``: those where it is not null), one per iteration in
+    order: a resumed run may have appended an iteration twice (the last such row of an iteration wins), and a line
+    cut by a kill mid-write is skipped."""
     by_it = {}
     for line in (Path(run_dir) / "progress.jsonl").read_text().splitlines():
         if not line.strip():
             continue
         try:
             row = json.loads(line)
-        except json.JSONDecodeError:  # a line cut by a kill mid-write
+        except json.JSONDecodeError:
             continue
-        v = row.get(metric)
-        if v is not None and "it" in row:
-            by_it[int(row["it"])] = float(v)
-    its = np.array(sorted(by_it), dtype=np.int64)
-    return its, np.array([by_it[i] for i in its], dtype=np.float64)
+        if "it" in row and (metric is None or row.get(metric) is not None):
+            by_it[int(row["it"])] = row
+    return [by_it[i] for i in sorted(by_it)]
+
+
+def read_progress(run_dir: Path, metric: str) -> tuple[np.ndarray, np.ndarray]:
+    """(iterations, values) from run_dir/progress.jsonl; rows whose metric is null (no episode finished yet) are
+    skipped."""
+    rows = progress_rows(run_dir, metric)
+    return (np.array([int(r["it"]) for r in rows], dtype=np.int64),
+            np.array([float(r[metric]) for r in rows], dtype=np.float64))
 
 
 def training_seconds(run_dir: Path) -> float:
     """Collection + learning time summed over the iterations of progress.jsonl (paper Sec. III-B compares the DR
     methods' training times); nan without progress.jsonl."""
-    p = Path(run_dir) / "progress.jsonl"
-    if not p.is_file():
+    if not (Path(run_dir) / "progress.jsonl").is_file():
         return math.nan
-    by_it = {}
-    for line in p.read_text().splitlines():
-        try:
-            row = json.loads(line)
-        except json.JSONDecodeError:
-            continue
-        if "it" in row:
-            by_it[int(row["it"])] = float(row.get("collect_s") or 0.0) + float(row.get("learn_s") or 0.0)
-    return float(sum(by_it.values()))
+    return float(sum(float(r.get("collect_s") or 0.0) + float(r.get("learn_s") or 0.0)
+                     for r in progress_rows(run_dir)))
 
 
 def _accumulator(run_dir: Path):
