@@ -226,13 +226,10 @@ def write_report(run_dir: Path, bo_cfg: dict | None = None) -> Path:
     return out
 
 
-TASK_TILE = {"long_jump": "gap", "high_jump": "platform"}   # the obstacle each task's ladder is made of
-
-
 def write_video(run_dir: Path, overrides=(), log=print) -> dict:
     """best_vs_nominal.mp4 / .gif / _strip.png in run_dir: the best candidate with its policy (left) and the nominal
-    robot with the run's generalist (right), each alone on the same tile of the task (parkour.play, conf/play.yaml;
-    ``overrides`` of it, e.g. play.level=6), and a link to them in report.md."""
+    robot with the run's generalist (right), each alone on the same tile of the task's first column (parkour.play,
+    conf/play.yaml; ``overrides`` of it, e.g. play.level=6), and a link to them in report.md."""
     from parkour import jobs
     from parkour import play as P
 
@@ -241,7 +238,7 @@ def write_video(run_dir: Path, overrides=(), log=print) -> dict:
     if best is None:
         raise CodesignError(f"{run_dir}: no finished trial to show")
     task = str(meta.get("task"))
-    common = [f"task={task}", f"play.tile_type={TASK_TILE.get(task, 'gap')}", *overrides]
+    common = [f"task={task}", *overrides]   # play.tile_type null: the task's first column (long_jump: gaps)
     recs = []
     for ckpt, xi in ((best.get("checkpoint") or meta["checkpoint"], best["xi"]), (meta["checkpoint"], [1.0] * 4)):
         try:

@@ -16,7 +16,6 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from parkour import distributed, jobs
 from parkour.errors import JobError
-from parkour.fileio import atomic_write_json
 
 __all__ = ["JobError", "evaluate", "finetune", "load_config", "pretrain"]
 
@@ -139,7 +138,8 @@ def _stats_summary(stats: dict, n: int) -> dict:
 def evaluate(cfg: DictConfig, xi, checkpoint: str, out_json: Path | None = None, env=None, make_policy=None) -> dict:
     """The paper's fitness (eq. 4): cfg.env.num_envs robots of morphology ``xi`` run one full episode each with the
     deterministic (mean) action of ``checkpoint``'s actor (``env``: an existing ParkourEnv to reuse).  Returns (and
-    writes to out_json) dict(mean_return, stderr, goals_reached, falls, episodes, farthest_gap, highest_platform, ...).
+    writes to out_json, refused if the mean return is not finite: jobs.write_eval_json) dict(mean_return, stderr,
+    goals_reached, falls, episodes, farthest_gap, highest_platform, per_type, ...).
 
     ``make_policy(env) -> policy``: a policy that is not an rsl-rl checkpoint (the offline co-design baselines,
     codesign.offline); ``policy(obs) -> actions``, and ``policy.observe(rewards, dones)`` after each step if it has
@@ -197,7 +197,5 @@ def evaluate(cfg: DictConfig, xi, checkpoint: str, out_json: Path | None = None,
         "returns": [float(v) for v in stats["return"].cpu().numpy()],
     })
     if out_json is not None:
-        p = Path(out_json)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_json(p, out, indent=1)
+        jobs.write_eval_json(out_json, out)  # as the evaluate CLI: only a finite result is written
     return out

@@ -105,16 +105,18 @@ def diagnose(cfg, checkpoint: str) -> dict:
     mode = str(cfg.diagnose.tiles)
     if mode not in TILE_MODES:
         raise jobs.JobError(f"diagnose.tiles={mode!r}: expected one of {', '.join(TILE_MODES)}")
-    xi = jobs.validate_morphology(jobs.with_xi(cfg, cfg.morphology.xi), required=True)
+    xi = jobs.validate_morphology(cfg, required=True)
     jobs.configure_torch(cfg)
     jobs.seed_everything(int(cfg.seed))
-    env = jobs.build_env(jobs.with_xi(cfg, xi))
+    env = jobs.build_env(cfg)
     tile_type = env.tile_type.cpu().numpy()
     types = OmegaConf.to_container(cfg.diagnose.types) if cfg.diagnose.types is not None else None
     lv, col = place(tile_type, env.num_envs, mode, int(cfg.diagnose.level), types, ckpt.get("env_state"),
                     int(cfg.seed))
     env.load_curriculum_state({"terrain_levels": torch.as_tensor(lv), "terrain_cols": torch.as_tensor(col)})
-    ev = api.evaluate(cfg, xi, checkpoint, env=env)
+    # the checkpoint read above is the policy (api.evaluate would read it again)
+    ev = api.evaluate(cfg, xi, checkpoint, env=env,
+                      make_policy=lambda e: jobs.inference_policy(e, cfg, ckpt, checkpoint))
     ev.pop("returns", None)
     info = ckpt.get("infos") or {}
     doc = {"checkpoint": str(checkpoint), "iteration": ckpt.get("iter"), "algo": info.get("algo"),
