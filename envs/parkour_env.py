@@ -21,9 +21,10 @@ extras: "time_outs" (N,) bool; "log" (on steps where episodes end; with env.rese
   (episode sum / T, mean over the envs done this step), goal_fraction, fell, diverged (physics blew up), parked_end
   (the episode ended parked: see below), and the per-step means over all envs terrain_level, episodes_done, parked,
   and per tile type present level/<type> and parked/<type>. A robot is parked when its farthest x has not grown
-  by env.parked.min_progress for env.parked.seconds while waypoints remain (it stands in front of an obstacle). parkour.jobs' runner weights the per-episode keys
-  by episodes_done when it logs an iteration (LOG_PER_STEP_KEYS), so they are means over its episodes.
-Evaluation: reset(), reset_eval_stats(), step ..., episode_stats("first"|"mean") -> STAT_KEYS + "episodes".
+  by env.parked.min_progress for env.parked.seconds while waypoints remain (it stands in front of an obstacle).
+  parkour.runner's runner weights the per-episode keys by episodes_done when it logs an iteration
+  (LOG_PER_STEP_KEYS), so they are means over its episodes.
+Evaluation: reset(), reset_eval_stats(), step ..., episode_stats("first"|"mean") -> STAT_KEYS, rew_<term>, "episodes".
 The task (waypoints, rewards, terminations) is the TaskTerms mixin (envs.task_terms), the episode bookkeeping
 (statistics, log means, curriculum, new-episode buffers) the EpisodeBook mixin (envs.episodes).
 Morphology (cfg.morphology.xi / cfg.dr.mode): a fixed ξ for all worlds if morphology.xi is set; else spatial
@@ -214,11 +215,11 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
         self._parked = torch.zeros(n, dtype=torch.bool, device=self.device)
         self.log_types = [t for t in T.TILE_TYPES if (ter.tile_type == T.TYPE_ID[t]).any()]
         self._type_ids = torch.tensor([T.TYPE_ID[t] for t in self.log_types], device=self.device)
-        self.LOG_PER_STEP_KEYS = type(self).LOG_PER_STEP_KEYS + tuple(
-            f"{g}/{t}" for g in ("level", "parked") for t in self.log_types)
+        per_type = [f"{g}/{t}" for g in ("level", "parked") for t in self.log_types]   # the order _end_episodes logs
+        self.LOG_PER_STEP_KEYS = type(self).LOG_PER_STEP_KEYS + tuple(per_type)
         self._log_keys = (["rew_" + k for k in self.episode_sums]
                           + ["terrain_level", "goal_fraction", "fell", "diverged", "parked_end", "episodes_done",
-                             "parked"] + [f"level/{t}" for t in self.log_types] + [f"parked/{t}" for t in self.log_types])
+                             "parked"] + per_type)
         self._log_vec = z(len(self._log_keys))                               # this step's log means
         H = int(ec.observations.history_len)
         self.history = z(n, H, O.PROPRIO_DIM)

@@ -62,6 +62,11 @@ def _xml(floor: float) -> str:
 </mujoco>"""
 
 
+def _no_renderer(e: Exception) -> RenderError:
+    return RenderError(f"no offscreen renderer (MUJOCO_GL={os.environ.get('MUJOCO_GL')}; EGL needs libEGL, OSMesa "
+                       f"libOSMesa): {type(e).__name__}: {e}")
+
+
 def check_available() -> None:
     """Raise RenderError unless an offscreen picture can be made here."""
     try:
@@ -71,16 +76,15 @@ def check_available() -> None:
         r = mujoco.Renderer(m, 8, 8)
         r.close()
     except Exception as e:
-        raise RenderError(f"no offscreen renderer (MUJOCO_GL={os.environ.get('MUJOCO_GL')}; EGL needs libEGL, "
-                          f"OSMesa libOSMesa): {type(e).__name__}: {e}") from None
+        raise _no_renderer(e) from None
 
 
 class SimRenderer:
     """Pictures of worlds ``worlds`` of ``sim`` (a QuadrupedSim), ``width`` x ``height`` pixels, from a chase
-    camera that the caller points (``look``)."""
+    camera at ``distance`` [m], ``azimuth`` and ``elevation`` [deg] that the caller points (``look``)."""
 
-    def __init__(self, sim, worlds, width: int = 640, height: int = 360, spacing: float = 1.0,
-                 floor: float = -1.0):
+    def __init__(self, sim, worlds, width: int, height: int, spacing: float, floor: float, distance: float,
+                 azimuth: float, elevation: float):
         try:
             import mujoco
             self._mj = mujoco
@@ -89,8 +93,7 @@ class SimRenderer:
             mujoco.mj_forward(self.model, self.data)
             self.renderer = mujoco.Renderer(self.model, height, width, max_geom=20000)
         except Exception as e:  # no EGL / OSMesa library, no context, bad MUJOCO_GL
-            raise RenderError(f"no offscreen renderer (MUJOCO_GL={os.environ.get('MUJOCO_GL')}): "
-                              f"{type(e).__name__}: {e}") from None
+            raise _no_renderer(e) from None
         m = sim.model
         self.worlds = [int(w) for w in worlds]
         self.spacing = float(spacing)
@@ -104,7 +107,7 @@ class SimRenderer:
         self._trunk_set = set(self._trunk)
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
-        self.camera.distance, self.camera.azimuth, self.camera.elevation = 2.6, 60.0, -18.0
+        self.camera.distance, self.camera.azimuth, self.camera.elevation = distance, azimuth, elevation
         self._look = None
 
     @staticmethod

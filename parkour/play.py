@@ -117,9 +117,8 @@ def record(cfg) -> dict:
     policy = jobs.inference_policy(env, cfg, ckpt, cfg.checkpoint)
     cam = pc.camera
     rnd = render.SimRenderer(env.sim, range(n), int(pc.width), int(pc.height), float(pc.spacing),
-                             floor=float(getattr(env, "_box_floor", -1.0)))
-    rnd.camera.distance, rnd.camera.azimuth, rnd.camera.elevation = (float(cam.distance), float(cam.azimuth),
-                                                                     float(cam.elevation))
+                             floor=float(env._box_floor), distance=float(cam.distance), azimuth=float(cam.azimuth),
+                             elevation=float(cam.elevation))
     every = max(1, round(1.0 / (float(pc.fps) * env.dt)))
     snap_every = max(1, round(float(pc.snapshot_every_s) / env.dt))
     steps = int(round(float(pc.seconds) / env.dt))
