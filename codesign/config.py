@@ -4,31 +4,21 @@ CodesignError."""
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 from typing import Callable
 
-from hydra import compose, initialize_config_dir
-from hydra.core.global_hydra import GlobalHydra
-from hydra.errors import HydraException
-from omegaconf import DictConfig, OmegaConf
-from omegaconf.errors import OmegaConfBaseException
+from omegaconf import DictConfig
 
 from codesign.space import CodesignError
-
-CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
+from envs.config import CONF_DIR, ConfigError, compose  # noqa: F401  (CONF_DIR: where the co-design configs live)
+from parkour.errors import sigterm_as_interrupt
 
 
 def compose_config(name: str, overrides: list[str] | tuple = ()) -> DictConfig:
+    """conf/<name>.yaml with overrides (envs.config.compose); a bad override is a CodesignError."""
     try:
-        if GlobalHydra.instance().is_initialized():  # inside a @hydra.main app: it already points at conf/
-            cfg = compose(config_name=name, overrides=list(overrides))
-        else:
-            with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name=name):
-                cfg = compose(config_name=name, overrides=list(overrides))
-    except (HydraException, OmegaConfBaseException) as e:
-        raise CodesignError(" ".join(str(e).split())) from None
-    OmegaConf.set_readonly(cfg, False)
-    return cfg
+        return compose(name, overrides)
+    except ConfigError as e:
+        raise CodesignError(str(e)) from None
 
 
 def cli_main(prog: str, name: str, doc: str, argv, body: Callable[[list[str]], None], interrupted: str) -> int:
@@ -40,7 +30,8 @@ def cli_main(prog: str, name: str, doc: str, argv, body: Callable[[list[str]], N
         print(doc.strip() + f"\n\nHydra overrides of conf/{name}.yaml (key=value ...).")
         return 0
     try:
-        body(argv)
+        with sigterm_as_interrupt():  # SIGTERM as Ctrl-C: the candidate in flight stays pending, resumed next run
+            body(argv)
         return 0
     except CodesignError as e:
         print(f"{prog}: error: {' '.join(str(e).split())}", file=sys.stderr)

@@ -25,11 +25,11 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from codesign.paths import REPO_ROOT
 from codesign.space import CodesignError
 
 METHODS = ("ours", "online_pcodp", "scratch", "offline_pcodp", "eat")
 EVALUATE_ONLY = ("online_pcodp", "offline_pcodp", "eat")  # the checkpoint is evaluated on ξ as it is
-REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
 class CandidateError(RuntimeError):
@@ -45,6 +45,27 @@ def _with(cfg: DictConfig, overrides) -> DictConfig:
     """cfg with a codesign.finetune / codesign.evaluate override block merged in (a copy; cfg is untouched).
     ``resume`` is the co-design run's own flag; a candidate's fine-tune always starts fresh in its trial dir."""
     return OmegaConf.merge(cfg, overrides or {}, {"resume": False})  # type: ignore[return-value]
+
+
+def check_candidate_configs(cfg: DictConfig, method: str, check_device: bool = True) -> None:
+    """A candidate's fine-tune (methods that train) and evaluation configs, checked as parkour's jobs check theirs
+    (parkour.job_config.validate_job_config: env sizes, iterations, seed, device, bounds), before the first
+    candidate: a bad value would otherwise fail every trial in turn. ``check_device=False`` for candidates that run
+    on other machines (codesign.dispatch=slurm)."""
+    from omegaconf import open_dict
+
+    from parkour.errors import JobError
+    from parkour.job_config import validate_job_config
+
+    cd = cfg.get("codesign") or {}
+    for role in (["finetune"] if method in ("ours", "scratch") else []) + ["evaluate"]:
+        job = _with(cfg, cd.get(role))
+        with open_dict(job):
+            job.job = role
+        try:
+            validate_job_config(job, check_device=check_device)
+        except JobError as e:
+            raise CodesignError(f"each candidate's {role}: {e}") from None
 
 
 def _scalar_items(d: dict) -> dict:
@@ -65,13 +86,12 @@ class EnvCache:
         self._envs: dict[str, tuple] = {}
 
     def get(self, role: str, cfg: DictConfig, xi):
-        from codesign.experiments.common import build_env
-
         if role not in self._envs:
+            from parkour import jobs
             from parkour.job_config import seed_everything
 
             seed_everything(int(cfg.seed))  # as parkour.api does before its own build: same robots, same DR draws
-            env = build_env(cfg, xi)
+            env = jobs.build_env(jobs.with_xi(cfg, xi))
             self._envs[role] = (env, env.snapshot())
         env, snap = self._envs[role]
         env.restore(snap)

@@ -19,7 +19,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from codesign.config import cli_main, compose_config
-from codesign.fitness import ParkourFitness
+from codesign.fitness import ParkourFitness, check_candidate_configs
 from codesign.grid import cell_xi, grid_values
 from codesign.loop import CodesignLoop, LoopSettings
 from codesign.record import TrialRecord, finished_trials, load_run
@@ -158,15 +158,18 @@ def run_heatmap(cfg: DictConfig, fitness: Callable | None = None, log: Callable[
             fcfg.codesign = {"finetune": hm.get("finetune_overrides") or {}, "evaluate": {}}
         fitness = ParkourFitness(fcfg, method, checkpoint, mode=str(hm.get("candidate_mode", "inprocess")),
                                  timeout_s=hm.get("candidate_timeout_s"), reuse_env=bool(hm.get("reuse_env", False)))
+    check_candidate_configs(fcfg if fitness is None else cfg, method)
     n_cells = len(values) ** 2
-    workers = int(hm.get("workers", 1))
+    workers = int(hm.workers)
     if workers > 1 and str(hm.get("candidate_mode", "inprocess")) != "subprocess":
         raise CodesignError("heatmap.workers > 1 needs heatmap.candidate_mode=subprocess")
     with TrialRecord(out_dir, meta, resume=bool(cfg.get("resume", True)), identity_keys=IDENTITY) as record:
         log(f"[heatmap] {n_cells} cells, task={meta['task']} policy={checkpoint} "
             f"({'fine-tuned per cell' if finetune else 'as is'}) -> {out_dir}")
-        GridLoop(record, space, fitness, LoopSettings(n_trials=n_cells, n_init=n_cells, q=workers, workers=workers),
-                 values=values, log=log).run()
+        settings = LoopSettings(n_trials=n_cells, n_init=n_cells, q=workers, workers=workers,
+                                max_consecutive_failures=int(hm.max_consecutive_failures),
+                                retry_failed=bool(hm.retry_failed))
+        GridLoop(record, space, fitness, settings, values=values, log=log).run()
     csv_path, png = write_outputs(out_dir, hm.get("title"))
     log(f"[heatmap] {csv_path}\n[heatmap] {png}")
     return out_dir

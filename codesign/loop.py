@@ -44,6 +44,7 @@ class LoopSettings:
     seed: int = 0
     min_done_for_bo: int = 2  # fewer successful trials than this: keep drawing Sobol points instead of fitting a GP
     max_consecutive_failures: int = 0  # stop the run after this many failed trials in a row (0: never)
+    retry_failed: bool = False  # a resumed run first re-runs the trials that failed (same ξ, next attempt)
 
     def check(self) -> "LoopSettings":
         from codesign.space import CodesignError
@@ -182,9 +183,18 @@ class CodesignLoop:
 
     # ---- the loop -------------------------------------------------------------------------------------------------
     def run(self) -> list[dict]:
+        failed = [t for t in self.record.finished() if t["status"] == "failed"]
+        if failed and self.s.retry_failed:
+            self.log(f"[codesign] retrying {len(failed)} failed trial(s): {[t['trial'] for t in failed]}")
+            for t in failed:  # reopens the trial (record.finished_trials); its pending line is the retry line
+                self.record.append({"type": "retry", "trial": t["trial"], "attempt": t["attempt"],
+                                    "source": t["source"], "xi": t["xi"], "xi_unit": t["xi_unit"], "bo_s": 0.0})
+        elif failed:
+            self.log(f"[codesign] {len(failed)} trial(s) of the record failed ({[t['trial'] for t in failed]}); "
+                     f"retry_failed=true re-runs them")
         pend = self.record.pending()
         if pend:
-            self.log(f"[codesign] restarting {len(pend)} trial(s) that were in flight: {[p['trial'] for p in pend]}")
+            self.log(f"[codesign] restarting {len(pend)} trial(s): {[p['trial'] for p in pend]}")
             self._run_batch([{**{k: v for k, v in p.items() if k != "time"}, "attempt": p["attempt"] + 1, "bo_s": 0.0}
                              for p in pend])
         done_before = len(self.record.finished())

@@ -5,7 +5,9 @@ by a run asking the same question. Then, per trial, a ``pending`` line is writte
 fixed from then on) and a ``trial`` line when it finishes (status ``done`` or ``failed``). Every line is a single
 ``write`` on an O_APPEND descriptor followed by fsync, so a kill leaves at most one torn last line, which readers
 ignore with a warning. A pending trial without a final line is what was in flight when the process died; resume runs
-it again with the same ξ (a new attempt) and never repeats a finished one.
+it again with the same ξ (a new attempt) and never repeats a finished one, except that a ``retry`` line (written by
+a run with codesign.retry_failed=true / heatmap.retry_failed=true) reopens a failed trial: it is pending again, and
+its next final line is the one that counts.
 """
 
 from __future__ import annotations
@@ -190,22 +192,30 @@ class TrialRecord:
 
 
 def finished_trials(events: list[dict]) -> list[dict]:
-    """Final lines, one per trial id (the first one written wins: a trial is never finished twice), by id."""
+    """Final lines, one per trial id (the first one written wins: a trial is never finished twice), by id. A
+    ``retry`` line (codesign.retry_failed) reopens a failed trial: its next final line is the one that counts."""
     out: dict[int, dict] = {}
     for e in events:
         if e.get("type") == "trial" and e["trial"] not in out:
             out[e["trial"]] = e
+        elif e.get("type") == "retry":
+            out.pop(e["trial"], None)
     return [out[k] for k in sorted(out)]
 
 
 def pending_trials(events: list[dict]) -> list[dict]:
-    """Latest pending line of every trial that has no final line: those in flight when the process died."""
-    done = {e["trial"] for e in events if e.get("type") == "trial"}
+    """Latest pending (or retry) line of every trial that has no final line after it: those in flight when the
+    process died, and the failed trials reopened by a retry line; as pending lines."""
     out: dict[int, dict] = {}
+    done: set[int] = set()
     for e in events:
-        if e.get("type") == "pending" and e["trial"] not in done:
-            out[e["trial"]] = e
-    return [out[k] for k in sorted(out)]
+        kind = e.get("type")
+        if kind == "trial":
+            done.add(e["trial"])
+        elif kind in ("pending", "retry") and (kind == "retry" or e["trial"] not in done):
+            done.discard(e["trial"])
+            out[e["trial"]] = {**e, "type": "pending"}
+    return [out[k] for k in sorted(out) if k not in done]
 
 
 def load_run(run_dir: Path) -> tuple[dict, list[dict]]:

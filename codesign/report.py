@@ -253,7 +253,7 @@ def write_video(run_dir: Path, overrides=(), log=print) -> dict:
             f"## The best candidate against the nominal robot\n\nLeft: trial {best['trial']}, ξ = "
             f"{[round(v, 3) for v in best['xi']]}, its policy; right: the nominal robot, the generalist "
             f"([video](best_vs_nominal.mp4)).\n\n![best vs nominal](best_vs_nominal_strip.png)\n"))
-    log(f"[codesign.report] " + ", ".join(f"{k} {v}" for k, v in out.items()))
+    log("[codesign.report] " + ", ".join(f"{k} {v}" for k, v in out.items()))
     return out
 
 

@@ -23,7 +23,7 @@ from omegaconf import DictConfig, OmegaConf
 from codesign.checkpoints import checkpoint_path, resolve_checkpoint  # noqa: F401  (moved there; old names kept)
 from codesign.config import cli_main, compose_config
 from codesign.dispatch import build_dispatch
-from codesign.fitness import METHODS, ParkourFitness
+from codesign.fitness import METHODS, ParkourFitness, check_candidate_configs
 from codesign.loop import CodesignLoop, LoopSettings
 from codesign.record import TrialRecord
 from codesign.space import CodesignError, SearchSpace
@@ -39,6 +39,14 @@ def task_name(cfg: DictConfig) -> str:
     return str(name)
 
 
+def _integer(node: DictConfig, key: str) -> int:
+    value = node[key]
+    if isinstance(value, bool) or not isinstance(value, int):
+        where = "" if node is node._get_root() else "codesign."
+        raise CodesignError(f"{where}{key} must be an integer, got {value!r}")
+    return value
+
+
 def prepare(cfg: DictConfig):
     """Validate everything that can be checked before the run dir is touched.
     Returns (space, meta, settings, checkpoint)."""
@@ -47,15 +55,17 @@ def prepare(cfg: DictConfig):
     if method not in METHODS:
         raise CodesignError(f"codesign.method must be one of {list(METHODS)}, got {method!r}")
     space = SearchSpace.from_bounds(cfg.morphology.bounds, limits=cd.limits)
-    settings = LoopSettings(n_trials=int(cd.n_trials), n_init=int(cd.n_init), q=int(cd.q),
-                            workers=int(cd.get("workers", 1)), seed=int(cfg.get("seed", 0)),
-                            max_consecutive_failures=int(cd.get("max_consecutive_failures", 0))).check()
-    if str(cd.get("dispatch", "local")) != "local":
+    settings = LoopSettings(n_trials=_integer(cd, "n_trials"), n_init=_integer(cd, "n_init"), q=_integer(cd, "q"),
+                            workers=_integer(cd, "workers"), seed=_integer(cfg, "seed"),
+                            max_consecutive_failures=_integer(cd, "max_consecutive_failures"),
+                            retry_failed=bool(cd.retry_failed)).check()
+    if str(cd.dispatch) != "local":
         # one submitit job (a process of its own) per candidate: the whole q-batch runs at once
         settings.workers = max(settings.workers, settings.q)
-    elif settings.workers > 1 and str(cd.get("candidate_mode", "inprocess")) != "subprocess":
+    elif settings.workers > 1 and str(cd.candidate_mode) != "subprocess":
         # two fine-tunes in one process would share torch / Warp state across threads
         raise CodesignError("codesign.workers > 1 needs codesign.candidate_mode=subprocess")
+    check_candidate_configs(cfg, method, check_device=str(cd.dispatch) != "slurm")
     checkpoint = resolve_checkpoint(cfg, method)
     meta = {"task": task_name(cfg), "bounds": space.bounds, "method": method, "xi_names": list(space.names),
             "checkpoint": checkpoint, "seed": settings.seed, "n_init": settings.n_init, "q": settings.q}
@@ -79,14 +89,14 @@ def run_codesign(cfg: DictConfig, fitness: Callable | None = None, log: Callable
     space, meta, settings, checkpoint = prepare(cfg)
     cd = cfg.codesign
     run_dir = Path(str(cfg.run_dir)).expanduser().resolve()
-    dispatched = str(cd.get("dispatch", "local")) != "local"
+    dispatched = str(cd.dispatch) != "local"
     if fitness is None:  # dispatched: each job is a fresh process running one candidate in-process
         fitness = ParkourFitness(cfg, meta["method"], checkpoint,
-                                 mode="inprocess" if dispatched else str(cd.get("candidate_mode", "inprocess")),
-                                 timeout_s=cd.get("candidate_timeout_s"),
-                                 reuse_env=bool(cd.get("reuse_env", False)) and not dispatched)
+                                 mode="inprocess" if dispatched else str(cd.candidate_mode),
+                                 timeout_s=cd.candidate_timeout_s,
+                                 reuse_env=bool(cd.reuse_env) and not dispatched)
     fitness = build_dispatch(cfg, fitness) or fitness  # codesign.dispatch: submitit jobs (None for local)
-    with TrialRecord(run_dir, meta, resume=bool(cfg.get("resume", True))) as record:
+    with TrialRecord(run_dir, meta, resume=bool(cfg.resume)) as record:
         if record.meta.get("checkpoint") != meta["checkpoint"]:
             log(f"[codesign] WARNING: the record's trials used checkpoint {record.meta.get('checkpoint')}, "
                 f"this run uses {meta['checkpoint']}")
@@ -94,9 +104,9 @@ def run_codesign(cfg: DictConfig, fitness: Callable | None = None, log: Callable
         if overrides is not None and not (run_dir / OVERRIDES_NAME).exists():
             (run_dir / OVERRIDES_NAME).write_text(json.dumps(list(overrides)))
         log(f"[codesign] task={meta['task']} method={meta['method']} bounds={meta['bounds']} run_dir={run_dir}")
-        bo_cfg = OmegaConf.to_container(cd.bo, resolve=True) if cd.get("bo") else {}
+        bo_cfg = OmegaConf.to_container(cd.bo, resolve=True)
         CodesignLoop(record, space, fitness, settings, bo_cfg, log=log).run()
-    if cd.get("report", True):
+    if cd.report:
         from codesign.report import write_report
 
         report = write_report(run_dir, bo_cfg=bo_cfg)
@@ -108,7 +118,7 @@ def resume_config(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, li
     """In a run dir made by an earlier session, recompose with that session's command line first and this one's
     after it: ``python -m codesign.run run_dir=D`` then continues D as it was started (same task, checkpoint, ...)."""
     saved_path = Path(str(cfg.run_dir)).expanduser() / OVERRIDES_NAME
-    if not cfg.get("resume", True) or not saved_path.is_file():
+    if not cfg.resume or not saved_path.is_file():
         return cfg, overrides
     saved = json.loads(saved_path.read_text())
     print(f"[codesign] resuming {saved_path.parent} with its saved overrides {saved} + {overrides}")

@@ -2,23 +2,14 @@
 # Composes the same groups as finetune.yaml (each candidate *is* a fine-tune job) plus the codesign group.
 # Run again with the same run_dir to resume; python -m codesign.report RUN_DIR rebuilds the report.
 defaults:
-  - morphology: default       # morphology.bounds = the search space ξ ∈ bounds⁴
-  - sim: default
-  - env: default
-  - task: long_jump           # long_jump | high_jump (paper Tab. III); the report names it
-  - dr: spatial               # as finetune.yaml: physical DR stays, the candidate's fixed ξ overrides ξ sampling
-  - algo: dreg                # must match the pretrained checkpoint's network layout
-  - runner: default
+  - job_defaults
   - codesign: default
   - _self_
-  - experiment: null          # after _self_ so experiment=smoke can shrink the 400 fine-tune iterations below
+  - experiment: null          # after _self_: experiment=smoke overrides this file too
+  - override /task: long_jump  # long_jump | high_jump (paper Tab. III); the report names it
   - override hydra/job_logging: stdout   # no <job>.log file: Hydra must not write into a run dir before validation
 
 job: codesign
-device: cpu
-seed: 1
-torch_threads: null          # CPU threads for torch; null = torch default (experiment=smoke: 1)
-cuda_tf32: true              # TF32 tensor-core matmuls on CUDA (policy, critic, PPO update); no effect on CPU
 checkpoint: checkpoints/generalist/model.pt  # the pretrained generalist (shipped: see its MODEL_CARD.md); any model_<it>.pt
 resume: true                  # a run_dir that already holds a record is continued (false: refuse it)
 run_dir: runs/codesign/${task.name}-${codesign.method}

@@ -1,21 +1,11 @@
 # python -m parkour.evaluate checkpoint=PATH morphology.xi=[a,b,c,d]: the paper's fitness f (eq. 4): N robots of
 # one ξ run one full episode each with the deterministic (mean) action; mean undiscounted return and its stderr.
 defaults:
-  - morphology: default
-  - sim: default
-  - env: default
-  - task: parkour
-  - dr: spatial               # physical DR per robot as in training; a fixed morphology.xi fixes ξ
-  - algo: dreg                # must match the checkpoint's network layout
-  - runner: default
+  - job_defaults
   - _self_
   - experiment: null          # after _self_: experiment=smoke overrides this file too
 
 job: evaluate
-device: cpu
-seed: 1
-torch_threads: null          # CPU threads for torch; null = torch default (experiment=smoke: 1)
-cuda_tf32: true              # TF32 tensor-core matmuls on CUDA (policy, critic, PPO update); no effect on CPU
 checkpoint: ???
 resume: false
 

@@ -2,21 +2,11 @@
 # (paper Sec. II-C-1): every robot has the same ξ, actor and critic come from the checkpoint, the optimizer is fresh.
 # checkpoint=null is the paper's Standard Training baseline (from scratch on that ξ).
 defaults:
-  - morphology: default
-  - sim: default
-  - env: default
-  - task: parkour
-  - dr: spatial               # physical DR stays; a fixed morphology.xi overrides the ξ sampling
-  - algo: dreg
-  - runner: default
+  - job_defaults
   - _self_
   - experiment: null          # after _self_: experiment=smoke overrides this file too
 
 job: finetune
-device: cpu
-seed: 1
-torch_threads: null          # CPU threads for torch; null = torch default (experiment=smoke: 1)
-cuda_tf32: true              # TF32 tensor-core matmuls on CUDA (policy, critic, PPO update); no effect on CPU
 checkpoint: ???               # path to a pretrained model_<it>.pt, or null for standard training
 resume: false
 

@@ -1,22 +1,13 @@
 # python -m codesign.heatmap checkpoint=PATH [heatmap.finetune=true]: the paper's Fig. 6, one policy's fitness on
 # 81 morphologies, ξ = [v_F, v_F, v_H, v_H] on a 9 x 9 grid. Rerun with the same out_dir to resume.
 defaults:
-  - morphology: default
-  - sim: default
-  - env: default
-  - task: long_jump
-  - dr: spatial               # as evaluate.yaml: physical DR per robot, the cell's fixed ξ overrides ξ sampling
-  - algo: dreg                # must match the checkpoint's network layout
-  - runner: default
+  - job_defaults
   - _self_
-  - experiment: null          # after _self_ so experiment=smoke can shrink everything below
+  - experiment: null          # after _self_: experiment=smoke overrides this file too
+  - override /task: long_jump
   - override hydra/job_logging: stdout
 
 job: heatmap
-device: cpu
-seed: 1
-torch_threads: null          # CPU threads for torch; null = torch default (experiment=smoke: 1)
-cuda_tf32: true              # TF32 tensor-core matmuls on CUDA (policy, critic, PPO update); no effect on CPU
 checkpoint: checkpoints/generalist/model.pt  # the policy to map (default: the shipped one): the generalist, or the starting point of per-cell fine-tunes
 resume: true                  # an out_dir holding this heatmap's record is continued (false: refuse it)
 out_dir: null                 # default runs/heatmap/<task>-<generalist|finetuned>
@@ -35,6 +26,8 @@ heatmap:
   candidate_timeout_s: null
   reuse_env: true             # inprocess only: one simulator for all cells, its build-time state restored per cell
   workers: 1                  # cells evaluated concurrently (subprocess mode)
+  max_consecutive_failures: 5 # stop after this many failed cells in a row (a systematic fault); 0: never
+  retry_failed: false         # a resumed heatmap first re-runs its failed cells
   title: null                 # plot title (default: task, mode, checkpoint name)
 
 hydra:

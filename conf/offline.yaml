@@ -5,22 +5,13 @@
 # The result, <out_dir>/model.pt, goes wherever a generalist does: codesign.run codesign.method=offline_pcodp
 # checkpoint=<out_dir>/model.pt, codesign.heatmap checkpoint=..., the jump ladder. Rerun to resume.
 defaults:
-  - morphology: default
-  - sim: default
-  - env: default
-  - task: long_jump           # the task the experts are fine-tuned and recorded on (the heatmap's task)
-  - dr: spatial               # physical DR per robot; each expert's fixed ξ overrides ξ sampling
-  - algo: dreg                # the generalist's layout
-  - runner: default
+  - job_defaults
   - _self_
-  - experiment: null          # after _self_: experiment=smoke shrinks the env; offline=smoke shrinks the rest
+  - experiment: null          # after _self_: experiment=smoke overrides this file too
+  - override /task: long_jump  # the task the experts are fine-tuned and recorded on (the heatmap's task)
   - override hydra/job_logging: stdout
 
 job: offline
-device: cpu
-seed: 1
-torch_threads: null
-cuda_tf32: true              # TF32 tensor-core matmuls on CUDA (policy, critic, PPO update); no effect on CPU
 checkpoint: checkpoints/generalist/model.pt  # the pretrained generalist the experts start from
 resume: true                  # an out_dir of the same method and config is continued (false: refuse it)
 out_dir: null                 # default runs/offline/<task>-<method>

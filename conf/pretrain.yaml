@@ -2,21 +2,11 @@
 # discount-regularized PPO.  dr=none (all ξ = 1) and dr=temporal (81 ξ switched in place) are the DR baselines,
 # algo=normal|areg|ppg the regularization baselines.
 defaults:
-  - morphology: default
-  - sim: default
-  - env: default
-  - task: parkour
-  - dr: spatial
-  - algo: dreg
-  - runner: default
+  - job_defaults
   - _self_
   - experiment: null          # after _self_: experiment=smoke overrides this file too
 
 job: pretrain
-device: cpu                   # cpu | cuda:0
-seed: 1
-torch_threads: null          # CPU threads for torch; null = torch default (experiment=smoke: 1)
-cuda_tf32: true              # TF32 tensor-core matmuls on CUDA (policy, critic, PPO update); no effect on CPU
 checkpoint: null              # optional warm start (actor + critic, fresh optimizer)
 resume: false                 # continue the run in hydra.run.dir from its last model_<it>.pt
 

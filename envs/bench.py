@@ -10,24 +10,22 @@ iterations. A benchmark, not a test: it asserts nothing (docs/performance.md rec
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
 from contextlib import contextmanager
-from pathlib import Path
 
 import torch
 
-CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 
 
 def load_config(device: str, n: int, homogeneous: bool, extra=()):
     """The pretraining config (env, task, sim, morphology, dr groups) with bench overrides."""
-    from hydra import compose, initialize_config_dir
+    from envs.config import compose
 
     overrides = [f"device={device}", f"env.num_envs={n}", *extra]
     if homogeneous:
         overrides.append("morphology.xi=[1.0,1.0,1.0,1.0]")
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
-        return compose(config_name="pretrain", overrides=overrides)
+    return compose("pretrain", overrides)
 
 
 def _sync(device: torch.device) -> None:
@@ -50,18 +48,12 @@ class PhaseTimer:
 
 @contextmanager
 def timed_physics(env, timer: PhaseTimer):
-    """Within the block, every QuadrupedSim.step of ``env`` is timed as the phase "physics"."""
-    sim_step = env.sim.step
-
-    def timed_sim_step(q):
-        with timer("physics"):
-            sim_step(q)
-
-    env.sim.step = timed_sim_step
+    """Within the block, every QuadrupedSim.step of ``env`` is timed as the phase "physics" (its step_hook)."""
+    env.sim.step_hook = lambda: timer("physics")
     try:
         yield
     finally:
-        env.sim.step = sim_step
+        env.sim.step_hook = contextlib.nullcontext
 
 
 PARTS = ("trunk", "thigh", "calf", "foot")

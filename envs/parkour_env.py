@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import time
 import warnings
 
 import numpy as np
@@ -121,6 +122,7 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
         self._env, self._task, self._dr = _Plain.of(cfg.env), _Plain.of(cfg.task), _Plain.of(cfg.dr)
         ec, tk = self._env, self._task
         self.device = torch.device(device)
+        self._scheduled_morphology = None  # (ξ, on_switch) applied at the end of the next step
         self.num_envs = n = int(ec.num_envs)
         self.num_actions = 12
         seed = int(cfg.seed)
@@ -439,7 +441,28 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
         self._obs_mask.copy_(self._dones)
         self._run("obs", self._obs_fn)
         self.extras = {"time_outs": self._time_out.clone(), "log": log}
-        return self.get_observations(), self._rew.clone(), self._dones.clone(), self.extras
+        obs, dones = self.get_observations(), self._dones.clone()
+        if self._scheduled_morphology is not None:
+            obs, dones = self._switch_scheduled_morphology(dones)
+        return obs, self._rew.clone(), dones, self.extras
+
+    def schedule_morphology(self, xi, on_switch=None) -> None:
+        """Give every robot the legs ``xi`` at the end of the next step (Temporal-DR's switch, parkour.temporal_dr),
+        then call ``on_switch(seconds)`` with the time the switch took. That step reports every episode as a
+        time-out (dones = time_outs = 1): the transition it returns was made on the old legs, and a learner
+        bootstraps it instead of mistaking the re-spawn for a terminal state."""
+        self._scheduled_morphology = (xi, on_switch)
+
+    def _switch_scheduled_morphology(self, dones):
+        (xi, on_switch), self._scheduled_morphology = self._scheduled_morphology, None
+        t0 = time.perf_counter()
+        obs = self.set_morphology(xi)
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)
+        if on_switch is not None:
+            on_switch(time.perf_counter() - t0)
+        self.extras["time_outs"] = torch.ones_like(dones, dtype=torch.bool)
+        return obs, torch.ones_like(dones)
 
     def _step_log(self) -> dict:
         """extras["log"]: this step's means over the episodes that ended in it (a copy: the buffer is reused)."""

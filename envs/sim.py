@@ -14,6 +14,7 @@ CPU) and replayed; all tensors below are zero-copy torch views of Warp arrays, v
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import warnings
 
@@ -125,6 +126,8 @@ class QuadrupedSim:
             self._graph = None
             if bool(c.graph):
                 self._capture()
+        # A context manager entered around every step: a timing hook for the benchmarks (envs.bench.timed_physics)
+        self.step_hook = contextlib.nullcontext
 
     def _per_world_shapes(self, local_shapes) -> list:
         return per_world_shapes(self.layout, self.num_envs, local_shapes)
@@ -222,8 +225,8 @@ class QuadrupedSim:
 
         No host synchronisation. On CUDA, torch work on its default stream and Warp's (blocking) stream are ordered
         by the legacy default-stream semantics, so the copy below precedes the graph launch."""
-        self.joint_targets.copy_(joint_targets)
-        with wp.ScopedDevice(self.wp_device):
+        with self.step_hook(), wp.ScopedDevice(self.wp_device):
+            self.joint_targets.copy_(joint_targets)
             if self._graph is not None:
                 wp.capture_launch(self._graph)
             else:

@@ -14,13 +14,11 @@ import argparse
 import json
 import math
 import sys
-from pathlib import Path
 
 import numpy as np
 
 from envs import morphology as morph
 
-CONF = Path(__file__).resolve().parents[1] / "conf" / "sim" / "default.yaml"
 FELL_TILT = 1.0  # [rad] roll or pitch beyond this counts as fallen
 FELL_HEIGHT = 0.5  # base below this fraction of the nominal standing height counts as fallen
 # A trunk or thigh box on the ground is not standing, however small the tilt: (1.4, 0.6, 1.4, 1.4) ends on its front
@@ -49,7 +47,7 @@ def main(argv=None) -> int:
     ap.add_argument("--xi", nargs="+", action="append", required=True, metavar="S",
                     help="four scale factors (" + " ".join(morph.XI_NAMES) + "); repeat for more robots")
     ap.add_argument("--bounds", nargs=2, type=float, default=morph.DEFAULT_BOUNDS, metavar=("LOW", "HIGH"))
-    ap.add_argument("--config", default=str(CONF), help="sim config YAML")
+    ap.add_argument("--config", default=None, help="sim config YAML (default: conf/sim/default.yaml)")
     args = ap.parse_args(argv)
     try:
         xi = np.stack([morph.validate_xi([float(v) for v in x], args.bounds) for x in args.xi])
@@ -63,9 +61,10 @@ def main(argv=None) -> int:
 
     from omegaconf import OmegaConf
 
+    from envs.config import compose
     from envs.sim import QuadrupedSim
 
-    sim = QuadrupedSim(xi, cfg=OmegaConf.load(args.config), device=args.device)
+    sim = QuadrupedSim(xi, cfg=OmegaConf.load(args.config) if args.config else compose("sim/default"), device=args.device)
     target = sim.default_joint_pos.expand(sim.num_envs, -1).clone()
     for _ in range(max(1, round(args.seconds / sim.policy_dt))):
         sim.step(target)

@@ -21,13 +21,9 @@ import sys
 import time
 from pathlib import Path
 
-from omegaconf import OmegaConf
-
+from envs.config import compose
 from parkour.fileio import atomic_write_json
 from parkour.runlog import progress_rows
-
-SETTINGS = Path(__file__).resolve().parents[1] / "conf" / "experiments" / "ablate.yaml"
-
 
 def read_rows(run_dir: Path) -> list[dict]:
     """A run's progress rows so far ([] before its first iteration)."""
@@ -62,7 +58,7 @@ def table(scores: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    st = OmegaConf.load(SETTINGS)
+    st = compose("experiments/ablate")
     ap = argparse.ArgumentParser(prog="python -m parkour.ablate", description=__doc__.split("\n\n")[1],
                                  formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--out", type=Path, required=True, help="one run dir per variant under it")

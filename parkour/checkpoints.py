@@ -57,14 +57,29 @@ def precheck_algo(ckpt: dict, path, cfg: DictConfig) -> None:
                        f"(pass algo={algo})")
 
 
+def hidden_dims(state: dict) -> list[int] | None:
+    """The hidden layer widths of an rsl-rl MLPModel state dict (its Linear layers mlp.<i>.weight, in order);
+    None where the state is not one."""
+    layers = sorted((int(m.group(1)), tuple(v.shape)) for k, v in state.items()
+                    if (m := re.fullmatch(r"mlp\.(\d+)\.weight", k)) and torch.is_tensor(v) and v.dim() == 2)
+    return [shape[0] for _, shape in layers[:-1]] if layers else None
+
+
 def adopt_checkpoint_layout(cfg: DictConfig, ckpt: dict) -> DictConfig:
-    """cfg with the observation groups each network of ``ckpt`` was trained on (its infos), where they differ: a
-    policy trained on another actor input (e.g. [policy] alone) loads under today's defaults."""
+    """cfg with the network layout of ``ckpt`` where it differs: the observation groups each network was trained on
+    (its infos) and the hidden layer widths of actor and critic (its tensors). A policy trained on another actor
+    input (e.g. [policy] alone) or with other widths (the shipped generalist under experiment=smoke's small
+    networks) then loads as it was trained."""
     groups = (ckpt.get("infos") or {}).get("obs_groups")
-    if not groups or OmegaConf.to_container(cfg.runner.obs_groups) == groups:
+    widths = {net: hidden_dims(ckpt.get(f"{net}_state_dict") or {}) for net in ("actor", "critic")}
+    widths = {net: w for net, w in widths.items() if w and list(cfg.algo[net].hidden_dims) != w}
+    if (not groups or OmegaConf.to_container(cfg.runner.obs_groups) == groups) and not widths:
         return cfg
     out = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
-    out.runner.obs_groups = groups
+    if groups:
+        out.runner.obs_groups = groups
+    for net, w in widths.items():
+        out.algo[net].hidden_dims = w
     return out  # type: ignore[return-value]
 
 

@@ -9,14 +9,13 @@ is honoured (default runs/<job>/<timestamp>).
 from __future__ import annotations
 
 import json
-import signal
 import sys
-import threading
 from pathlib import Path
 
 from omegaconf import OmegaConf
 
 from parkour import api, jobs
+from parkour.errors import sigterm_as_interrupt
 
 USAGE = """usage: python -m parkour.{job} [key=value ...]   (Hydra overrides)
   e.g. experiment=smoke device=cuda:0 env.num_envs=6144 runner.max_iterations=6000 seed=2
@@ -65,28 +64,16 @@ def _run(job: str, argv: list[str]) -> int:
     return 130 if out.get("interrupted") else 0
 
 
-def _raise_interrupt(signum, frame):
-    # The first SIGTERM stops training; repeats (`timeout` and a pkill both signalling, a scheduler's retries) are
-    # ignored from here on, or they would cut the save of the last iteration short.
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    raise KeyboardInterrupt
-
-
 def main(job: str, argv: list[str] | None = None) -> int:
     from envs.morphology import MorphologyError
 
     # SIGTERM (a scheduler's kill, `timeout`) stops training like Ctrl-C: the last iteration is saved and exported.
-    previous = None
-    if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
-        return _run(job, sys.argv[1:] if argv is None else list(argv))
+        with sigterm_as_interrupt():
+            return _run(job, sys.argv[1:] if argv is None else list(argv))
     except (jobs.JobError, MorphologyError) as e:
         print(f"{job}: error: {jobs.one_line(e)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"{job}: interrupted", file=sys.stderr)
         return 130
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)

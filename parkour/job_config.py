@@ -13,15 +13,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from hydra import compose, initialize_config_dir
-from hydra.errors import HydraException
-from omegaconf import DictConfig, OmegaConf, open_dict
+from omegaconf import DictConfig, OmegaConf
 
+from envs.config import CONF_DIR, ConfigError, compose  # noqa: F401  (CONF_DIR re-exported)
 from parkour.distributed import DistributedError, rank_info
 from parkour.errors import JobError, one_line
 
 REPO = Path(__file__).resolve().parents[1]
-CONF_DIR = REPO / "conf"
 # What a resumed run may change on the command line (where it runs, how long, how fast; not what it learns: the
 # CUDA graphs of the rollout policy step, of the update, of the terrain-box writes and of the resets replay the same
 # computation); everything else comes from the run dir's saved overrides.
@@ -34,14 +32,9 @@ RUN_LOCATION_KEYS = ("resume", "hydra.run.dir")
 def compose_job(job: str, overrides: list[str]) -> tuple[DictConfig, Path]:
     """Compose conf/<job>.yaml with command-line overrides; return (cfg without the hydra node, run dir)."""
     try:
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name=job):
-            cfg = compose(config_name=job, overrides=list(overrides), return_hydra_config=True)
-        run_dir = Path(str(cfg.hydra.run.dir))
-    except HydraException as e:
-        raise JobError(one_line(e)) from None
-    with open_dict(cfg):
-        del cfg["hydra"]
-    return cfg, run_dir
+        return compose(job, overrides, run_dir=True)
+    except ConfigError as e:
+        raise JobError(str(e)) from None
 
 
 # --------------------------------------------------------------------------------------------------- resumed runs
@@ -106,10 +99,11 @@ def _checked_device(device: str) -> None:
         raise JobError(f"device={device} but only {count} CUDA device(s) are visible (cuda:0 ... cuda:{count - 1})")
 
 
-def validate_job_config(cfg: DictConfig) -> None:
+def validate_job_config(cfg: DictConfig, check_device: bool = True) -> None:
     """Check the values a job reads (types, ranges, the device, ξ) right after composing, before anything is built
     or written: a bad one would otherwise surface as a traceback from the env or the runner, some of them after
-    the run dir was made."""
+    the run dir was made. ``check_device=False``: the job runs elsewhere (a cluster node), only its spelling is
+    checked."""
     from envs.morphology import MorphologyError, validate_bounds
 
     def value(key: str):
@@ -130,7 +124,11 @@ def validate_job_config(cfg: DictConfig) -> None:
     integer("seed", 0, 2**32 - 1)  # numpy's seed range
     if value("torch_threads") is not None:
         integer("torch_threads", 1)
-    _checked_device(str(value("device")))
+    device = str(value("device"))
+    if check_device:
+        _checked_device(device)
+    elif re.fullmatch(r"cpu|cuda(:\d+)?", device) is None:
+        raise JobError(f"device must be cpu, cuda or cuda:N, got {device!r}")
     try:
         validate_bounds(value("morphology.bounds"))
     except MorphologyError as e:

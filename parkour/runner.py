@@ -14,6 +14,7 @@ from omegaconf import DictConfig
 
 from rsl_rl.runners import OnPolicyRunner
 from rsl_rl.utils.log_writer import LogWriter
+from rsl_rl.utils.logger import Logger
 from parkour.checkpoints import adopt_checkpoint_layout, check_compatible
 from parkour.errors import JobError, one_line
 from parkour.fileio import atomic_torch_save
@@ -51,6 +52,25 @@ def episode_weighted_logs(steps: list[dict], per_step, count_key: str = "episode
     return [out]
 
 
+class ProgressLogger(Logger):
+    """rsl-rl's Logger, which also hands each iteration's episode means to ``on_log(log_kwargs, episode)`` once it
+    has logged them: the env's per-episode keys are first weighted by episodes (episode_weighted_logs), and the
+    means are taken before rsl-rl's log clears its buffers."""
+
+    def __init__(self, *, per_step_keys, on_log, **kwargs):
+        super().__init__(**kwargs)
+        self.per_step_keys, self.on_log = per_step_keys, on_log
+
+    def log(self, **kw) -> None:
+        if self.per_step_keys is not None:  # ep_extras stays empty where rsl-rl has no writer (other ranks)
+            self.ep_extras[:] = episode_weighted_logs(self.ep_extras, self.per_step_keys)
+        # rewards per term, falls, levels per type
+        episode = {k: float(torch.as_tensor(v, dtype=torch.float32).mean())
+                   for k, v in (self.ep_extras[0].items() if len(self.ep_extras) == 1 else ())}
+        super().log(**kw)
+        self.on_log(kw, episode)
+
+
 class ParkourRunner(OnPolicyRunner):
     """OnPolicyRunner that embeds job metadata in every checkpoint, saves atomically (a kill mid-save never leaves
     a truncated model_<it>.pt for resume to trip on) and appends one progress line per iteration."""
@@ -62,8 +82,12 @@ class ParkourRunner(OnPolicyRunner):
                          num_actions=int(env.num_actions), obs_groups=self.cfg["obs_groups"])
         self.job = job
         self.progress: list[dict] = []
-        self._log = self.logger.log
-        self.logger.log = self._log_and_record  # type: ignore[method-assign]
+        base = self.logger  # rsl-rl's, as OnPolicyRunner built it (no writer yet): the same settings, plus a record
+        self.logger = ProgressLogger(
+            log_dir=base.log_dir, cfg=base.cfg, env_cfg=base.env_cfg, num_envs=base.num_envs,
+            is_distributed=self.is_distributed, gpu_world_size=self.gpu_world_size,
+            gpu_global_rank=self.gpu_global_rank, device=self.device,
+            per_step_keys=getattr(env, "LOG_PER_STEP_KEYS", None), on_log=self._record)
 
     def save(self, path: str, infos: dict | None = None) -> None:
         saved = self.alg.save()
@@ -74,14 +98,8 @@ class ParkourRunner(OnPolicyRunner):
         atomic_torch_save(saved, path)
         self.logger.save_model(path, self.current_learning_iteration)  # type: ignore[arg-type]
 
-    def _log_and_record(self, **kw) -> None:
-        per_step = getattr(self.env, "LOG_PER_STEP_KEYS", None)
-        if per_step is not None:  # ep_extras stays empty where rsl-rl has no writer (other ranks)
-            self.logger.ep_extras[:] = episode_weighted_logs(self.logger.ep_extras, per_step)
-        # the iteration's episode means (rsl-rl clears ep_extras in log): rewards per term, falls, levels per type
-        episode = {k: float(torch.as_tensor(v, dtype=torch.float32).mean())
-                   for k, v in (self.logger.ep_extras[0].items() if len(self.logger.ep_extras) == 1 else ())}
-        self._log(**kw)
+    def _record(self, kw: dict, episode: dict) -> None:
+        """One progress.jsonl line and one console line per iteration (ProgressLogger.on_log)."""
         buffers = self.logger.step_buffers
         mean = lambda key: float(np.mean(buffers[key])) if key in buffers and len(buffers[key]) else None  # noqa: E731
         row = {

@@ -22,7 +22,8 @@ def switch_index(it: int, total_iterations: int, num_morphologies: int) -> int:
 
 
 class TemporalDR:
-    """Runner attachment: schedules env.set_morphology from OnPolicyRunner's iteration callback."""
+    """Runner attachment: from OnPolicyRunner's iteration callback, schedules the switch to the iteration's
+    morphology (ParkourEnv.schedule_morphology: in place, at the end of the next env step)."""
 
     def __init__(self, xis: np.ndarray):
         self.xis = np.asarray(xis, dtype=np.float64)
@@ -39,38 +40,34 @@ class TemporalDR:
         self.current = 0
         if k != 0:
             self._switch(k)
-        step = env.step
-
-        def step_with_switch(actions):
-            obs, rew, dones, extras = step(actions)
-            if self.pending is not None:
-                obs = self._switch(self.pending)
-                dones = torch.ones_like(dones)
-                extras["time_outs"] = torch.ones_like(dones, dtype=torch.bool)
-                self.pending = None
-            return obs, rew, dones, extras
-
-        env.step = step_with_switch
         runner.iteration_callbacks.append(self.on_iteration)
 
     def _switch(self, k: int):
+        """Switch now (the start of a resumed run), timed as the scheduled switches are."""
         t0 = time.perf_counter()
         obs = self.env.set_morphology(self.xis[k])
         if torch.device(self.env.device).type == "cuda":
             torch.cuda.synchronize()
-        dt = time.perf_counter() - t0
-        self.switch_times.append(dt)
-        print(f"[temporal-dr] morphology {k + 1}/{len(self.xis)} xi={np.round(self.xis[k], 3).tolist()} "
-              f"switched in place in {dt * 1e3:.1f} ms", flush=True)
-        self.current = k
+        self._switched(k, time.perf_counter() - t0)
         return obs
+
+    def _switched(self, k: int, seconds: float) -> None:
+        self.switch_times.append(seconds)
+        print(f"[temporal-dr] morphology {k + 1}/{len(self.xis)} xi={np.round(self.xis[k], 3).tolist()} "
+              f"switched in place in {seconds * 1e3:.1f} ms", flush=True)
+        self.current = k
 
     def on_iteration(self, runner, it: int, loss_dict: dict, stats_dict: dict) -> None:
         k = switch_index(it + 1, self.total, len(self.xis))
-        if k != self.current and it + 1 < self.total:
-            self.pending = k
+        if k != self.current and k != self.pending and it + 1 < self.total:
+            self.pending = k  # the env switches at the end of the next step (ParkourEnv.schedule_morphology)
+            self.env.schedule_morphology(self.xis[k], lambda seconds, k=k: self._done_pending(k, seconds))
         stats_dict["DR/temporal_index"] = float(self.current)
         stats_dict["DR/temporal_switch_s_total"] = float(sum(self.switch_times))
+
+    def _done_pending(self, k: int, seconds: float) -> None:
+        self.pending = None
+        self._switched(k, seconds)
 
     def summary(self) -> dict:
         return {"switches": len(self.switch_times), "switch_s_total": float(sum(self.switch_times)),

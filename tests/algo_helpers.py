@@ -2,23 +2,20 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import torch
-from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from rsl_rl.runners import OnPolicyRunner
+from envs.config import compose
 from parkour.train_cfg import build_train_cfg
 from tests.synthetic_vec_env import PointMassVecEnv
 
-CONF = Path(__file__).resolve().parents[1] / "conf"
 
 
 def algo_cfg(name: str, **overrides) -> dict:
     """The real conf/algo/<name>.yaml (with its defaults), shrunk to tiny networks, plus overrides."""
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        cfg = compose(config_name=None, overrides=[f"+algo={name}", "+runner=default"])
+    cfg = compose(None, [f"+algo={name}", "+runner=default"])
     algo = OmegaConf.to_container(cfg.algo, resolve=True)
     algo["actor"]["hidden_dims"] = [16, 16]
     algo["critic"]["hidden_dims"] = [16, 16]

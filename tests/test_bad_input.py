@@ -89,6 +89,22 @@ def test_config_values_entry_point(module, override, msg, tmp_path):
     assert not run.exists()
 
 
+CODESIGN_CASES = [*CASES, ("runner.max_iterations=-1", "runner.max_iterations"),
+                  ("codesign.n_trials=abc", "codesign.n_trials")]
+
+
+@pytest.mark.parametrize("override,msg", CODESIGN_CASES)
+def test_codesign_checks_its_candidates_configs_before_the_first_candidate(override, msg, tmp_path, capsys):
+    # A bad value in a candidate's fine-tune or evaluation would otherwise fail every trial in turn.
+    from codesign.run import main as codesign_main
+
+    run = tmp_path / "run"
+    assert codesign_main([*SMOKE, f"run_dir={run}", override]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and msg in err, err
+    assert not run.exists()
+
+
 # ---- 3. evaluate.out_json is never replaced ---------------------------------------------------------------------
 def test_evaluate_refuses_an_existing_out_json(tmp_path, capsys):
     target = tmp_path / "eval.json"
@@ -202,3 +218,23 @@ def test_non_finite_fitness_is_a_failed_trial_and_no_result_file(tmp_path, monke
     assert [t["status"] for t in fin] == ["failed", "failed"]
     assert all("not a finite number" in t["error"] for t in fin)
     assert not any((Path(t["trial_dir"]) / "eval.json").exists() for t in fin)
+
+
+def test_sigterm_stops_a_codesign_cli_as_ctrl_c_does(capsys):
+    # A scheduler's kill or `timeout` sends SIGTERM: the candidate in flight must stay pending (the KeyboardInterrupt
+    # path, tested with SIGINT in test_dispatch), not die half-recorded.
+    import os
+    import signal
+    import time
+
+    from codesign.config import cli_main
+
+    def body(argv):
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(10)  # interrupted long before
+
+    t0 = time.monotonic()
+    assert cli_main("codesign.run", "codesign", "doc", [], body, "rerun to resume") == 130
+    assert time.monotonic() - t0 < 5
+    assert capsys.readouterr().err.strip() == "codesign.run: interrupted; rerun to resume"
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the handler is put back

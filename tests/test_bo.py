@@ -162,3 +162,32 @@ def test_failure_streak_stops_the_run_and_resume_continues(tmp_path):
     with TrialRecord(tmp_path, _meta(space)) as rec:  # fixed: the run goes on from trial 3
         fin = CodesignLoop(rec, space, bowl, settings, FAST_BO, log=lambda s: None).run()
     assert [t["status"] for t in fin] == ["failed"] * 3 + ["done"] * 7
+
+
+def test_retry_failed_reruns_only_the_failed_trials_with_their_own_xi(tmp_path):
+    def flaky(xi):  # a crash for some ξ (e.g. a diverged simulation), fine once fixed
+        if xi[0] > 1.0:
+            raise RuntimeError("diverged")
+        return bowl(xi)
+
+    space = SearchSpace.from_bounds([0.6, 1.4])
+    with TrialRecord(tmp_path, _meta(space)) as rec:
+        first = CodesignLoop(rec, space, flaky, LoopSettings(n_trials=6, n_init=6, seed=2), FAST_BO,
+                             log=lambda s: None).run()
+    failed = {t["trial"]: t["xi"] for t in first if t["status"] == "failed"}
+    assert failed and len(failed) < 6
+    with TrialRecord(tmp_path, _meta(space)) as rec:  # a plain resume keeps them failed
+        assert CodesignLoop(rec, space, bowl, LoopSettings(n_trials=6, n_init=6, seed=2), FAST_BO,
+                            log=lambda s: None).run() == first
+    with TrialRecord(tmp_path, _meta(space)) as rec:
+        fin = CodesignLoop(rec, space, bowl, LoopSettings(n_trials=6, n_init=6, seed=2, retry_failed=True), FAST_BO,
+                           log=lambda s: None).run()
+    assert [t["status"] for t in fin] == ["done"] * 6
+    for t in fin:
+        if t["trial"] in failed:  # re-run on the same ξ, as a new attempt in its own dir
+            assert t["xi"] == failed[t["trial"]] and t["attempt"] == 1 and t["trial_dir"].endswith("-retry1")
+        else:
+            assert t == next(f for f in first if f["trial"] == t["trial"])  # finished trials are never rerun
+    with TrialRecord(tmp_path, _meta(space)) as rec:  # nothing left to retry
+        assert CodesignLoop(rec, space, flaky, LoopSettings(n_trials=6, n_init=6, seed=2, retry_failed=True),
+                            FAST_BO, log=lambda s: None).run() == fin

@@ -7,7 +7,6 @@ new tile's boxes in the solver.
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,16 +17,14 @@ from tests.conf import group
 from envs import morphology as morph
 from envs import terrain as T
 from envs.sim import QuadrupedSim
-from envs.stand import CONF
 from tests.test_sim import hold
 
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def parkour_terrain(rows=3, cols=5, **terrain):
     env = OmegaConf.merge(group("env/default"),
                           {"terrain": {"num_rows": rows, "num_cols": cols, "border": 1.0, **terrain}})
-    return T.generate(env.terrain, OmegaConf.load(ROOT / "conf/task/parkour.yaml").terrain)
+    return T.generate(env.terrain, group("task/parkour").terrain)
 
 
 @pytest.fixture(scope="module")
@@ -87,7 +84,7 @@ def test_profile_is_the_noise_free_heightfield_of_its_tile(snapped):
 def test_exact_obstacles_are_as_drawn_and_snapped_ones_are_not(ter, snapped):
     """box_exact: every gap is as wide and every platform as high as its level draws it (the task's lerp), its
     boxes span obstacle_x; the snapped terrain of the same seed rounds the gaps to the 0.1 m cells."""
-    p = OmegaConf.load(ROOT / "conf/task/parkour.yaml").terrain.params
+    p = group("task/parkour").terrain.params
     seen = set()
     for i in range(ter.num_rows):
         for j in range(ter.num_cols):
@@ -170,7 +167,7 @@ def boxes_sim(tops):
     box = T.profile_boxes(prof, torch.tensor([[-5.0, 5.0]] * 2), floor=-1.0)
     h = morph.nominal_standing_height(np.ones(4))[0]
     spawn = np.array([[0.0, 0.0, float(t) + h + 0.02] for t in tops])
-    cfg = OmegaConf.load(CONF)
+    cfg = group("sim/default")
     return QuadrupedSim(np.ones((2, 4)), cfg=cfg, device="cpu", terrain_boxes=box, plane_height=-1.0,
                         spawn_pos=spawn), prof
 
@@ -194,5 +191,5 @@ def test_each_world_stands_on_its_own_boxes_and_they_move_with_its_tile():
 
 def test_terrain_boxes_and_a_heightfield_are_exclusive():
     with pytest.raises(ValueError, match="heights=None"):
-        QuadrupedSim(np.ones((1, 4)), cfg=OmegaConf.load(CONF), device="cpu", heights=np.zeros((3, 3)),
+        QuadrupedSim(np.ones((1, 4)), cfg=group("sim/default"), device="cpu", heights=np.zeros((3, 3)),
                      terrain_boxes=(np.zeros((1, 1, 3)), np.ones((1, 1, 3))))

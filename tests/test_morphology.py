@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yourdfpy
+from tests.conf import group
 from omegaconf import OmegaConf
 
 from envs import morphology as M
@@ -71,7 +72,7 @@ def test_total_mass_matches_formula(tmp_path):
 
 def test_eta_config_is_the_stated_criterion():
     """conf's η is 1 at ξ = 1 and equals ξ · M(ξ)/M(1) (equal knee sag under weight) for uniformly scaled legs."""
-    coeffs = OmegaConf.to_container(OmegaConf.load(ROOT / "conf/morphology/default.yaml").eta)
+    coeffs = OmegaConf.to_container(group("morphology/default").eta)
     assert M.eta(1.0, coeffs) == pytest.approx(1.0, abs=1e-4)
     s = np.linspace(0.6, 1.4, 9)
     sag_equalising = s * M.total_mass(np.stack([s] * 4, axis=-1)) / M.template().total_mass

@@ -1,29 +1,28 @@
 """ParkourEnv on CPU with a handful of robots of different ξ on a small terrain grid: obs groups, privileged contents,
 waypoints, resets of a subset, extras, episode statistics, in-place morphology change, no NaN."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 from omegaconf import OmegaConf
 
+from envs.config import compose as compose_config
 from tests.conf import group
 from envs import morphology as M
 from envs import observations as O
 from envs import rewards as R
 from envs.parkour_env import STAT_KEYS, ParkourEnv, _switch, assign_tiles, initial_xi, temporal_xi
 
-ROOT = Path(__file__).resolve().parents[1]
 N = 6
 
 
 def compose(task="parkour", dr="spatial", **env_over):
-    load = lambda p: group(p)  # noqa: E731
-    cfg = OmegaConf.create({"env": load("env/default"), "task": load(f"task/{task}"), "sim": load("sim/default"),
-                            "morphology": load("morphology/default"), "dr": load(f"dr/{dr}"), "seed": 0})
-    small = {"num_envs": N, "terrain": {"num_rows": 3, "num_cols": 2, "border": 1.0}}
-    cfg.env = OmegaConf.merge(cfg.env, small, env_over)
+    """The pretraining job's config, as parkour.pretrain composes it, on a small terrain."""
+    cfg = compose_config("pretrain", [f"task={task}", f"dr={dr}", "seed=0", f"env.num_envs={N}",
+                                      "env.terrain.num_rows=3", "env.terrain.num_cols=2", "env.terrain.border=1.0"])
+    OmegaConf.set_struct(cfg, False)
+    cfg.env = OmegaConf.merge(cfg.env, env_over)
     return cfg
 
 
@@ -157,7 +156,7 @@ def test_morphology_modes():
 
 def test_corners_and_centre_of_xi_space_random_actions_no_nan():
     """The 16 corners and the centre of ξ-space on parkour terrain, 10 s of random actions: finite obs/rewards."""
-    lo, hi = OmegaConf.load(ROOT / "conf/morphology/default.yaml").bounds
+    lo, hi = group("morphology/default").bounds
     corners = np.array(np.meshgrid(*[[lo, hi]] * 4, indexing="ij")).reshape(4, -1).T
     xis = np.vstack([corners, np.full((1, 4), (lo + hi) / 2)])
     cfg = compose(num_envs=len(xis))
@@ -447,3 +446,18 @@ def test_captured_reset_puts_done_worlds_at_their_spawn_on_cuda():
     matched; this checks what a replay must get right instead."""
     env = _reset_worlds_start_at_spawn("cuda:0")
     assert env._use_graphs and "reset" in env._graphs
+
+
+def test_a_scheduled_morphology_switches_at_the_end_of_the_next_step_as_a_time_out(env):
+    before = env.xi.clone()
+    new = np.array([0.7, 1.2, 1.3, 0.8])
+    seconds = []
+    env.schedule_morphology(new, seconds.append)
+    assert torch.equal(env.xi, before)                      # nothing happens before the step
+    _, _, dones, extras = env.step(torch.zeros(N, env.num_actions))
+    assert np.allclose(env.xi.cpu().numpy(), new[None].repeat(N, 0))
+    assert bool(dones.all()) and bool(extras["time_outs"].all())  # bootstrapped, not terminal
+    assert len(seconds) == 1 and seconds[0] > 0
+    _, _, dones, extras = env.step(torch.zeros(N, env.num_actions))
+    assert not bool(extras["time_outs"].all()) and len(seconds) == 1  # once only
+    env.set_morphology(before)

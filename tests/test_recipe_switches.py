@@ -134,6 +134,18 @@ def test_a_checkpoint_keeps_the_actor_inputs_it_was_trained_on():
     assert jobs.adopt_checkpoint_layout(cfg, same) is cfg
 
 
+def test_a_checkpoint_keeps_the_network_widths_it_was_trained_with():
+    # experiment=smoke's small networks against a checkpoint of other widths (e.g. the shipped generalist's)
+    cfg = jobs.compose_job("evaluate", ["checkpoint=x", "experiment=smoke"])[0]
+    assert list(cfg.algo.actor.hidden_dims) == [32, 32]
+    mlp = lambda *w: {f"mlp.{2 * i}.weight": torch.zeros(o, n) for i, (n, o) in enumerate(zip(w, w[1:]))}  # noqa: E731
+    ckpt = {"actor_state_dict": {**mlp(10, 64, 48, 12), "obs_normalizer._mean": torch.zeros(1, 10)},
+            "critic_state_dict": mlp(20, 32, 32, 1)}
+    adopted = jobs.adopt_checkpoint_layout(cfg, ckpt)
+    assert list(adopted.algo.actor.hidden_dims) == [64, 48] and list(adopted.algo.critic.hidden_dims) == [32, 32]
+    assert list(cfg.algo.actor.hidden_dims) == [32, 32]                             # the caller's cfg is untouched
+
+
 def test_the_actor_reads_the_groups_runner_obs_groups_names():
     """runner.obs_groups.actor: [policy, privileged] (the paper's s_t, default) feeds e'_t and e_t to the actor,
     [policy] only proprioception, scan and history; the critic reads [critic] either way."""

@@ -14,11 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from omegaconf import OmegaConf
 
 from envs import morphology as morph
 from envs.sim import QuadrupedSim
-from envs.stand import CONF
+from tests.conf import group
 
 CORNERS = np.array(list(itertools.product((0.6, 1.4), repeat=4)), dtype=float)
 XI = np.vstack([CORNERS, np.ones((1, 4))])  # 17 robots: corners, then the centre
@@ -28,7 +27,7 @@ KIN_TOL = 0.003  # [m] trunk height vs the kinematics of the measured joint angl
 
 @pytest.fixture(scope="module")
 def sim():
-    return QuadrupedSim(XI, cfg=OmegaConf.load(CONF), device="cpu")
+    return QuadrupedSim(XI, cfg=group("sim/default"), device="cpu")
 
 
 def spawn(sim, ids):
@@ -220,7 +219,7 @@ def test_pd_torque_and_domain_randomisation(fresh):
 def test_graph_replay_matches_eager_stepping(fresh):
     """The captured CPU graph and eager stepping give the same trajectory (worlds are independent, so a 2-world
     eager simulation of two of the module's morphologies must follow the same path)."""
-    cfg = OmegaConf.load(CONF)
+    cfg = group("sim/default")
     cfg.graph = False
     rows = [LOW, CENTRE]
     eager = QuadrupedSim(XI[rows], cfg=cfg, device="cpu")
@@ -250,7 +249,7 @@ def test_heightfield_terrain_supports_robots_at_its_heights(block):
     xi = np.ones((4, 4))
     h0 = morph.nominal_standing_height(xi[0])[0]
     spawn_pos = np.column_stack([xy, ground + h0 + 0.02])
-    cfg = OmegaConf.load(CONF)
+    cfg = group("sim/default")
     cfg.hfield_block = block
     sim = QuadrupedSim(xi, cfg=cfg, device="cpu", heights=heights, resolution=res, origin_xy=(x0, y0),
                        spawn_pos=spawn_pos)
@@ -278,10 +277,9 @@ def test_spawn_tilts_the_trunk_so_all_four_feet_touch_flat_ground(fresh):
 
 _LIMIT_PRINTS = """
 import sys, numpy as np, torch
-from omegaconf import OmegaConf
+from envs.config import compose
 from envs.sim import QuadrupedSim
-from envs.stand import CONF
-c = OmegaConf.load(CONF)
+c = compose("sim/default")
 c.iterations, c.ls_iterations, c.graph = 1, 1, False  # a budget every world exhausts on every substep
 c.solver_limit_warnings = sys.argv[1] == "true"
 sim = QuadrupedSim(np.ones((2, 4)), cfg=c, device="cpu")

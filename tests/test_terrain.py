@@ -1,6 +1,5 @@
 """The heightfield has the gaps / platforms the metadata says, the height scan sees them, waypoints and curriculum."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,7 +9,6 @@ from omegaconf import OmegaConf
 from tests.conf import group
 from envs import terrain as T
 
-ROOT = Path(__file__).resolve().parents[1]
 # the heightfield grid and its metadata as built (box_exact: the box terrain draws obstacles off the grid)
 SMALL = {"terrain": {"num_rows": 3, "num_cols": 2, "border": 1.0, "box_exact": False}}
 
@@ -20,7 +18,7 @@ def env_cfg(**over):
 
 
 def task_cfg(name):
-    return OmegaConf.load(ROOT / f"conf/task/{name}.yaml")
+    return group(f"task/{name}")
 
 
 @pytest.fixture(scope="module")

@@ -13,18 +13,19 @@ import math
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from parkour.fileio import atomic_write_json
 from parkour.runlog import write_csv  # noqa: F401  (re-exported: moved to parkour.runlog)
 
-REPO = Path(__file__).resolve().parents[2]
-SETTINGS_DIR = REPO / "conf" / "experiments"
 
 
 def load_settings(name: str) -> dict:
-    """conf/experiments/<name>.yaml as a plain dict."""
-    return yaml.safe_load((SETTINGS_DIR / f"{name}.yaml").read_text()) or {}
+    """conf/experiments/<name>.yaml (envs.config.compose) as a plain dict."""
+    from omegaconf import OmegaConf
+
+    from envs.config import compose
+
+    return OmegaConf.to_container(compose(f"experiments/{name}"), resolve=True)
 
 
 def parse_overrides(items: list[str]) -> list[str]:

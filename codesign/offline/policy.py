@@ -53,6 +53,30 @@ def is_offline(path) -> bool:
         return False
 
 
+def check_method_checkpoint(path: Path, method: str) -> str:
+    """``path`` (an existing file) checked as the checkpoint codesign.method=``method`` needs: an offline model of
+    its kind for offline_pcodp / eat, an rsl-rl generalist (readable, finite) for the others; its absolute path."""
+    from codesign.space import CodesignError
+    from parkour.checkpoints import read_checkpoint
+    from parkour.errors import JobError
+
+    try:
+        offline = read_offline(path)
+        if method in KINDS:
+            if offline is None or offline["offline_kind"] != KINDS[method]:
+                raise CodesignError(f"codesign.method={method} needs a {KINDS[method]} model from `python -m "
+                                    f"codesign.offline offline.method={method}`; {path} is not one")
+        elif offline is not None:
+            raise CodesignError(f"{path} is an offline {offline['offline_kind']} model; codesign.method={method} "
+                                f"needs an rsl-rl generalist (for this model use codesign.method="
+                                f"{METHOD_OF[offline['offline_kind']]})")
+        else:
+            read_checkpoint(path)
+    except (JobError, OfflineCheckpointError) as e:
+        raise CodesignError(str(e)) from None
+    return str(Path(path).resolve())
+
+
 def policy_network(ckpt: dict, device: str = "cpu") -> torch.nn.Module:
     """The checkpoint's network (raw state -> action for TD3-BC; the transformer for DT), in eval mode."""
     S, A = int(ckpt["state_dim"]), int(ckpt["action_dim"])

@@ -137,13 +137,14 @@ def gather(cfg: DictConfig, out_dir: Path, generalist: str, xis: np.ndarray, log
 
 def main_job(cfg: DictConfig, log=print) -> Path:
     from codesign.offline.learn import learn, learner_config
-    from codesign.checkpoints import resolve_checkpoint
+    from codesign.offline.policy import check_method_checkpoint
+    from codesign.paths import given_checkpoint
 
     oc = cfg.offline
     if str(oc.method) not in KINDS:
         raise CodesignError(f"offline.method must be one of {list(KINDS)}, got {oc.method!r}")
     learner_config(cfg)
-    generalist = resolve_checkpoint(cfg, "online_pcodp")
+    generalist = check_method_checkpoint(given_checkpoint(cfg, "online_pcodp"), "online_pcodp")
     xis = _morphologies(oc, tuple(cfg.morphology.bounds))
     out_dir = Path(str(cfg.get("out_dir") or f"runs/offline/{cfg.task.name}-{oc.method}")).expanduser().resolve()
     claim(out_dir, _meta(cfg, generalist, xis), bool(cfg.get("resume", True)))
