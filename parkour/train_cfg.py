@@ -31,6 +31,13 @@ def build_train_cfg(algo: Mapping, runner: Mapping, run_name: str | None = None)
     algorithm = {k: v for k, v in algo.items() if k not in ALGO_META_KEYS}
     if "class_name" not in algorithm:
         raise ValueError("algo config needs class_name")
+    # CUDA graphs are a layer over the algorithm, not part of it: with either switch on, the algorithm composed with
+    # parkour.algorithms.cuda_graphs.CudaGraphs (which takes the switches; on the CPU it runs rsl-rl's act/update).
+    flags = {k: bool(algorithm.pop(k)) for k in ("cuda_graph_update", "cuda_graph_act") if k in algorithm}
+    if any(flags.values()):
+        from parkour.algorithms.cuda_graphs import class_name_with_cuda_graphs
+
+        algorithm.update(class_name=class_name_with_cuda_graphs(algorithm["class_name"]), **flags)
     train_cfg = {k: runner[k] for k in RUNNER_KEYS if k in runner}
     train_cfg.update(actor=algo["actor"], critic=algo["critic"], algorithm=algorithm)
     if run_name is not None:

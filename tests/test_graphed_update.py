@@ -11,6 +11,8 @@ import pytest
 import torch
 
 from envs.cuda_graphs import capture
+from parkour.algorithms import GammaRegPPO
+from parkour.algorithms.cuda_graphs import CudaGraphs
 from parkour.algorithms.graphed_update import GraphedUpdate, graph_safe_sampling, unsupported_reason
 from tests.algo_helpers import algo_cfg, make_runner, params
 
@@ -19,8 +21,11 @@ def _runner(device="cpu", graphed=False, capture=False, seed=5, **algo_overrides
     # desired_kl this small makes the adaptive rule lower the learning rate within the first update
     cfg = algo_cfg("dreg", **{"gamma_reg": 0.95, "desired_kl": 1e-4, "cuda_graph_update": False, "cuda_graph_act": False,
                                  **algo_overrides})
+    if graphed:  # composed with CudaGraphs, its graphed step installed by hand (on the CPU too: eagerly)
+        cfg["algo"]["class_name"] = "parkour.algorithms.cuda_graphs:GammaRegPPO"
     runner = make_runner(**cfg, seed=seed, num_envs=16, device=device)
     if graphed:
+        assert isinstance(runner.alg, CudaGraphs) and isinstance(runner.alg, GammaRegPPO)
         runner.alg._graphed = GraphedUpdate(runner.alg, capture=capture)
     return runner
 
@@ -94,12 +99,27 @@ def test_checkpoint_loads_into_stock_rsl_rl_and_resumes_alike(tmp_path):
 
 
 def test_unsupported_configurations_fall_back():
-    assert unsupported_reason(_runner().alg) is None
-    assert "mini-batches" in unsupported_reason(_runner(num_mini_batches=7).alg)
+    assert unsupported_reason(_runner(graphed=True).alg) is None
+    assert "mini-batches" in unsupported_reason(_runner(graphed=True, num_mini_batches=7).alg)
     areg = make_runner(**algo_cfg("areg"), num_envs=16)
     assert "ARegPPO" in unsupported_reason(areg.alg)
     # cuda_graph_update on the CPU leaves rsl-rl's update in place
     assert _runner(cuda_graph_update=True).alg._graphed is None
+
+
+def test_cuda_graphs_are_composed_with_the_algorithm_only_when_switched_on():
+    from parkour.train_cfg import build_train_cfg
+
+    plain = _runner().alg
+    assert type(plain) is GammaRegPPO and not isinstance(plain, CudaGraphs)  # the paper's algorithm alone
+    composed = _runner(cuda_graph_update=True, cuda_graph_act=True).alg
+    assert isinstance(composed, CudaGraphs) and isinstance(composed, GammaRegPPO)
+    mro = type(composed).__mro__
+    assert mro.index(GammaRegPPO) < mro.index(CudaGraphs)  # GammaRegPPO's update wraps the (graphed) PPO update
+    areg = algo_cfg("areg", cuda_graph_update=True)
+    name = build_train_cfg(areg["algo"], areg["runner"])["algorithm"]["class_name"]
+    assert name == "parkour.algorithms.cuda_graphs:ARegPPO"
+    assert "ARegPPO" in unsupported_reason(make_runner(**areg, num_envs=16).alg)  # its hook keeps rsl-rl's update
 
 
 cuda = pytest.mark.skipif(not torch.cuda.is_available(), reason="CUDA graph capture needs a GPU")

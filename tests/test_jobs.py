@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 import torch
 
-from parkour import api, cli, jobs
+from parkour import api, cli, errors, jobs
 
 REPO = Path(__file__).resolve().parents[1]
 SMOKE = ["experiment=smoke"]
@@ -291,7 +291,7 @@ def test_sigterm_saves_the_last_iteration_and_a_second_one_is_ignored(tmp_path):
 
 
 def test_after_the_first_sigterm_further_ones_are_ignored():
-    previous = signal.signal(signal.SIGTERM, cli._raise_interrupt)
+    previous = signal.signal(signal.SIGTERM, errors._raise_interrupt)
     try:
         with pytest.raises(KeyboardInterrupt):
             os.kill(os.getpid(), signal.SIGTERM)

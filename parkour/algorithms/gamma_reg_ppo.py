@@ -15,25 +15,15 @@ from tensordict import TensorDict
 
 from rsl_rl.algorithms import PPO
 
-from parkour.algorithms.graphed_act import GraphedAct
-from parkour.algorithms.graphed_update import GraphedUpdate, unsupported_reason
-
 
 class GammaRegPPO(PPO):
     """rsl-rl PPO whose advantages, value targets and time-out bootstrap use ``gamma_reg`` instead of ``gamma``.
 
     ``gamma_reg=None`` (or equal to ``gamma``) is stock PPO, bit for bit.  ``reward_scaling=True`` multiplies the
     rewards the learner sees by γ_reg/γ (Appendix: the scaled problem is the one the regularizer argument is about);
-    the logged rewards stay unscaled.
-
-    ``cuda_graph_update=True`` runs the update as parkour.algorithms.graphed_update's CUDA graph on a CUDA device
-    (the same step as rsl-rl's, without host syncs); elsewhere, or for a configuration it does not cover, rsl-rl's.
-    ``cuda_graph_act=True`` replays rsl-rl's ``act`` as a CUDA graph in the rollout (parkour.algorithms.graphed_act).
+    the logged rewards stay unscaled. (CUDA graphs for act and update come by composition:
+    parkour.algorithms.cuda_graphs.)
     """
-
-    # Subclasses that hook into rsl-rl's update (forward hooks, extra phases) set this False: the graphed step does
-    # not run their hooks.
-    graphable_update = True
 
     def __init__(
         self,
@@ -41,8 +31,6 @@ class GammaRegPPO(PPO):
         gamma: float = 0.99,
         gamma_reg: float | None = None,
         reward_scaling: bool = False,
-        cuda_graph_update: bool = False,
-        cuda_graph_act: bool = False,
         **kwargs,
     ) -> None:
         gamma_reg = gamma if gamma_reg is None else float(gamma_reg)
@@ -57,21 +45,6 @@ class GammaRegPPO(PPO):
         # Per-env step index inside the current episode, for the discounted returns we log (γ^t r_t summed by the
         # rsl-rl logger over each episode).  Allocated lazily: num_envs is only known from the first step.
         self._episode_step: torch.Tensor | None = None
-        self._graphed: GraphedUpdate | None = None
-        on_cuda = torch.device(self.device).type == "cuda"
-        feedforward = not (self.actor.is_recurrent or self.critic.is_recurrent)
-        self._graphed_act = GraphedAct(self) if cuda_graph_act and on_cuda and feedforward else None
-        if cuda_graph_update and on_cuda:
-            why = unsupported_reason(self)
-            if why is None:
-                self._graphed = GraphedUpdate(self, capture=True)
-            else:
-                print(f"[{type(self).__name__}] cuda_graph_update: using rsl-rl's update ({why})", flush=True)
-
-    def act(self, obs: TensorDict) -> torch.Tensor:
-        if self._graphed_act is not None:
-            return self._graphed_act.act(obs)
-        return super().act(obs)
 
     def process_env_step(
         self, obs: TensorDict, rewards: torch.Tensor, dones: torch.Tensor, extras: dict[str, torch.Tensor]
@@ -93,7 +66,7 @@ class GammaRegPPO(PPO):
         # Value statistics of this rollout, read before the parent's update consumes the storage.
         mean_value = self.storage.values.mean().item()
         mean_return = self.storage.returns.mean().item()
-        loss_dict, stats_dict = self._graphed.update() if self._graphed is not None else super().update()
+        loss_dict, stats_dict = super().update()
         stats_dict.update(
             {
                 "Algo/gamma": self.gamma_nominal,
@@ -104,15 +77,3 @@ class GammaRegPPO(PPO):
             }
         )
         return loss_dict, stats_dict
-
-    def save(self) -> dict:
-        saved = super().save()
-        if self._graphed is not None:  # checkpoints stay loadable by stock rsl-rl and on the CPU
-            saved["optimizer_state_dict"] = self._graphed.portable_state(saved["optimizer_state_dict"])
-        return saved
-
-    def load(self, loaded_dict: dict, load_cfg: dict | None, strict: bool) -> bool:
-        resumed = super().load(loaded_dict, load_cfg, strict)
-        if self._graphed is not None:
-            self._graphed.after_load()
-        return resumed

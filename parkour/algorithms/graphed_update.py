@@ -12,10 +12,11 @@ the actor and critic are rsl-rl's own modules: their forward, log-prob, entropy 
 With no host sync left, the step is captured once as a CUDA graph. Each mini-batch then costs one index copy and one
 graph replay.
 
-Used by ``GammaRegPPO`` when ``cuda_graph_update`` is on and the device is CUDA. The configurations it does not cover
-fall back to ``PPO.update``: recurrent models, RND, symmetry, multi-GPU, mixed precision, subclasses with their own
-update hooks, and uneven mini-batches. tests/test_graphed_update.py runs the step eagerly on the CPU and checks it
-against ``PPO.update``, parameter for parameter, and also checks that its checkpoints load into stock rsl-rl.
+Used by ``CudaGraphs`` (parkour.algorithms.cuda_graphs) when ``cuda_graph_update`` is on and the device is CUDA. The
+configurations it does not cover fall back to ``PPO.update``: recurrent models, RND, symmetry, multi-GPU, mixed
+precision, subclasses with their own update hooks, and uneven mini-batches. tests/test_graphed_update.py runs the
+step eagerly on the CPU and checks it against ``PPO.update``, parameter for parameter, and also checks that its
+checkpoints load into stock rsl-rl.
 """
 
 from __future__ import annotations
