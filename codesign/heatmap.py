@@ -156,9 +156,9 @@ def run_heatmap(cfg: DictConfig, fitness: Callable | None = None, log: Callable[
         fcfg = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
         with open_dict(fcfg):  # evaluate_candidate reads its per-half overrides from codesign.{finetune,evaluate}
             fcfg.codesign = {"finetune": hm.get("finetune_overrides") or {}, "evaluate": {}}
+        check_candidate_configs(fcfg, method)
         fitness = ParkourFitness(fcfg, method, checkpoint, mode=str(hm.get("candidate_mode", "inprocess")),
                                  timeout_s=hm.get("candidate_timeout_s"), reuse_env=bool(hm.get("reuse_env", False)))
-    check_candidate_configs(fcfg if fitness is None else cfg, method)
     n_cells = len(values) ** 2
     workers = int(hm.workers)
     if workers > 1 and str(hm.get("candidate_mode", "inprocess")) != "subprocess":

@@ -127,6 +127,11 @@ class TrialRecord:
                 self._set_aside_torn_tail(torn)
             self.meta, self.events = old, events
         else:
+            trials = self.run_dir / "trials"
+            if trials.is_dir() and any(trials.iterdir()):  # a lost or emptied record: the trials would be redone
+                raise CodesignError(f"{self.run_dir} holds trial directories ({trials}) but no record "
+                                    f"({RECORD_NAME} is missing or empty); move them away or choose another run_dir "
+                                    "(nothing was changed)")
             self.meta = {"type": "meta", "version": FORMAT_VERSION, "created": now_iso(), **meta}
             self._append_line(self.meta)
             dfd = os.open(self.run_dir, os.O_RDONLY)  # make the new file's directory entry durable too

@@ -47,7 +47,7 @@ def _integer(node: DictConfig, key: str) -> int:
     return value
 
 
-def prepare(cfg: DictConfig):
+def prepare(cfg: DictConfig, real_candidates: bool = True):
     """Validate everything that can be checked before the run dir is touched.
     Returns (space, meta, settings, checkpoint)."""
     cd = cfg.codesign
@@ -65,7 +65,8 @@ def prepare(cfg: DictConfig):
     elif settings.workers > 1 and str(cd.candidate_mode) != "subprocess":
         # two fine-tunes in one process would share torch / Warp state across threads
         raise CodesignError("codesign.workers > 1 needs codesign.candidate_mode=subprocess")
-    check_candidate_configs(cfg, method, check_device=str(cd.dispatch) != "slurm")
+    if real_candidates:  # the fine-tune / evaluation jobs each candidate runs (not an injected fitness)
+        check_candidate_configs(cfg, method, check_device=str(cd.dispatch) != "slurm")
     checkpoint = resolve_checkpoint(cfg, method)
     meta = {"task": task_name(cfg), "bounds": space.bounds, "method": method, "xi_names": list(space.names),
             "checkpoint": checkpoint, "seed": settings.seed, "n_init": settings.n_init, "q": settings.q}
@@ -86,7 +87,7 @@ def run_codesign(cfg: DictConfig, fitness: Callable | None = None, log: Callable
                  overrides: list[str] | None = None) -> Path:
     """The whole job; ``fitness`` overrides the real fine-tune+evaluate (tests, demos with a synthetic objective).
     ``overrides`` (the command line) are saved with a new run so that a bare resume can recompose the same config."""
-    space, meta, settings, checkpoint = prepare(cfg)
+    space, meta, settings, checkpoint = prepare(cfg, real_candidates=fitness is None)
     cd = cfg.codesign
     run_dir = Path(str(cfg.run_dir)).expanduser().resolve()
     dispatched = str(cd.dispatch) != "local"

@@ -37,3 +37,23 @@ def compose(name: str | None, overrides=(), *, run_dir: bool = False) -> DictCon
     for part in (name or "").split("/")[:-1]:
         cfg = cfg[part]
     return cfg
+
+
+def device_error(device: str) -> str | None:
+    """Why ``device`` cannot run here (a one-line message), or None: cpu, or a CUDA device this machine has."""
+    import re
+
+    import torch
+
+    if device == "cpu":
+        return None
+    m = re.fullmatch(r"cuda(?::(\d+))?", device)
+    if m is None:
+        return f"device must be cpu, cuda or cuda:N, got {device!r}"
+    if not torch.cuda.is_available():
+        return (f"device={device} but torch sees no CUDA device here (CPU build of torch, or no GPU visible): "
+                "pass device=cpu")
+    index, count = int(m.group(1) or 0), torch.cuda.device_count()
+    if index >= count:
+        return f"device={device} but only {count} CUDA device(s) are visible (cuda:0 ... cuda:{count - 1})"
+    return None

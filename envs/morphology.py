@@ -354,6 +354,10 @@ def main(argv=None) -> int:
         print(f"error: {err if isinstance(err, MorphologyError) else 'ξ must be four numbers'} "
               f"(bounds [{args.bounds[0]:g}, {args.bounds[1]:g}] for each of {', '.join(XI_NAMES)})", file=sys.stderr)
         return 2
+    if Path(args.out).is_dir():
+        example = Path(args.out) / "robot.urdf"
+        print(f"error: --out {args.out} is a directory; pass the URDF file to write, e.g. {example}", file=sys.stderr)
+        return 2
     out = write_urdf(xi, args.out, args.bounds)
     print(f"{out}: {summary(xi)}")
     return 0

@@ -58,6 +58,11 @@ def main(argv=None) -> int:
     if not args.seconds > 0:
         print("error: --seconds must be positive", file=sys.stderr)
         return 2
+    from envs.config import device_error
+
+    if (why := device_error(args.device)) is not None:
+        print(f"error: {why}", file=sys.stderr)
+        return 2
 
     from omegaconf import OmegaConf
 

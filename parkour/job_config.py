@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from envs.config import CONF_DIR, ConfigError, compose  # noqa: F401  (CONF_DIR re-exported)
+from envs.config import CONF_DIR, ConfigError, compose, device_error  # noqa: F401  (CONF_DIR re-exported)
 from parkour.distributed import DistributedError, rank_info
 from parkour.errors import JobError, one_line
 
@@ -86,17 +86,9 @@ def _checked_device(device: str) -> None:
             return
     except DistributedError as e:
         raise JobError(str(e)) from None
-    if device == "cpu":
-        return
-    m = re.fullmatch(r"cuda(?::(\d+))?", device)
-    if m is None:
-        raise JobError(f"device must be cpu, cuda or cuda:N, got {device!r}")
-    if not torch.cuda.is_available():
-        raise JobError(f"device={device} but torch sees no CUDA device here (CPU build of torch, or no GPU "
-                       "visible): pass device=cpu")
-    index, count = int(m.group(1) or 0), torch.cuda.device_count()
-    if index >= count:
-        raise JobError(f"device={device} but only {count} CUDA device(s) are visible (cuda:0 ... cuda:{count - 1})")
+    why = device_error(device)
+    if why is not None:
+        raise JobError(why)
 
 
 def validate_job_config(cfg: DictConfig, check_device: bool = True) -> None:

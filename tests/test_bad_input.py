@@ -238,3 +238,26 @@ def test_sigterm_stops_a_codesign_cli_as_ctrl_c_does(capsys):
     assert time.monotonic() - t0 < 5
     assert capsys.readouterr().err.strip() == "codesign.run: interrupted; rerun to resume"
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the handler is put back
+
+
+
+def test_tool_clis_refuse_a_directory_as_out_and_a_missing_gpu(tmp_path):
+    r = _python_m("envs.morphology", ["--xi", "1", "1", "1", "1", "--out", str(tmp_path)])
+    assert "is a directory" in _one_line_exit_2(r)
+    assert list(tmp_path.iterdir()) == []
+    if not torch.cuda.is_available():
+        r = _python_m("envs.stand", ["--xi", "1", "1", "1", "1", "--device", "cuda:0"])
+        assert "CUDA" in _one_line_exit_2(r)
+
+
+def test_a_run_dir_with_trials_but_no_record_is_refused(tmp_path):
+    # An emptied or deleted trials.jsonl must not start a new run over the old trial directories.
+    from codesign.space import CodesignError, SearchSpace
+    from codesign.record import TrialRecord
+
+    (tmp_path / "trials" / "0000").mkdir(parents=True)
+    (tmp_path / RECORD_NAME).write_text("")
+    meta = {"task": "t", "bounds": SearchSpace.from_bounds([0.6, 1.4]).bounds, "method": "ours"}
+    with pytest.raises(CodesignError, match="no record"):
+        TrialRecord(tmp_path, meta)
+    assert (tmp_path / RECORD_NAME).read_text() == "" and (tmp_path / "trials" / "0000").is_dir()
