@@ -21,6 +21,11 @@ $(STAMP): pyproject.toml
 	@dpkg -s libegl1 libegl-mesa0 libgl1-mesa-dri >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
 	  apt-get install -y -q libegl1 libegl-mesa0 libgl1-mesa-dri >/dev/null; } || \
 	  echo "note: install libegl1 libegl-mesa0 libgl1-mesa-dri for parkour.play (offscreen rendering)"
+	@# tests/test_web_recording.py opens parkour.play's 3D web recording in headless Chromium (software WebGL)
+	@dpkg -s chromium >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
+	  { apt-get install -y -q chromium >/dev/null || { apt-get update -q >/dev/null && \
+	    apt-get install -y -q chromium >/dev/null; }; }; } || \
+	  echo "note: install chromium for tests/test_web_recording.py (the web recording in a headless browser)"
 	touch $(STAMP)
 
 test: install

@@ -1,6 +1,8 @@
 # python -m parkour.play checkpoint=PATH [task=long_jump] ["play.xi=[[1,1,1,1],[0.8,0.8,1.3,1.3]]"]: a few robots
 # run deterministically side by side on one tile; writes play.mp4, play.gif, a strip of snapshots (paper Fig. 7)
 # and frames.json to the run dir. Rendered offscreen by MuJoCo (EGL; MUJOCO_GL=osmesa for OSMesa), no display.
+# play.web: also web/, a 3D recording to scrub and orbit in a browser (envs/web_recording.py); play.serve=true then
+# serves it over HTTP until Ctrl-C.
 defaults:
   - evaluate
   - _self_
@@ -23,6 +25,13 @@ play:
   snapshot_every_s: 0.5       # the strip: one picture per this many seconds
   snapshot_columns: 8
   gif_width: 320              # the GIF is scaled to this width, every second frame (small, for docs)
+  web: true                   # also the 3D web recording: web_dir/index.html (viser's client) + web_recording
+  web_dir: web                # in the run dir
+  web_recording: recording.viser
+  web_fps: 25                 # states recorded per simulated second
+  serve: false                # true: after writing, serve web_dir over HTTP and print its address (Ctrl-C stops)
+  serve_host: 127.0.0.1
+  serve_port: 8000            # 0: any free port
 hydra:
   run:
     dir: runs/play/${now:%Y-%m-%d_%H-%M-%S}

@@ -21,6 +21,17 @@ PALETTE = np.array([[0.85, 0.33, 0.10], [0.00, 0.45, 0.74], [0.47, 0.67, 0.19], 
                     [0.93, 0.69, 0.13], [0.30, 0.75, 0.93]])
 
 
+def robot_rgb(k: int, trunk: bool) -> np.ndarray:
+    """(3,) colour of drawn world k's robot: PALETTE[k], its trunk darker."""
+    return PALETTE[k % len(PALETTE)] * (0.6 if trunk else 1.0)
+
+
+def terrain_rgb(top: float) -> np.ndarray:
+    """(3,) colour of a terrain box whose top is at height ``top`` [m]: higher tops lighter."""
+    shade = 0.62 + 0.25 * np.clip(top, -1, 1)
+    return np.array([shade, shade * 0.97, shade * 0.92])
+
+
 class RenderError(RuntimeError):
     """No offscreen OpenGL context could be made (no EGL / OSMesa library)."""
 
@@ -159,11 +170,9 @@ class SimRenderer:
                     hi = min(hi, tf[1] + dy[1] + self.spacing / 2)
                 pos = np.array([tf[0], (lo + hi) / 2, tf[2]])
                 size = np.array([half[0], (hi - lo) / 2, half[2]])
-                shade = 0.62 + 0.25 * np.clip(tf[2] + half[2], -1, 1)   # higher tops lighter
-                self._add(scene, BOX, size, pos, quat_to_mat(tf[3:]), (shade, shade * 0.97, shade * 0.92, 1))
+                self._add(scene, BOX, size, pos, quat_to_mat(tf[3:]), np.r_[terrain_rgb(tf[2] + half[2]), 1.0])
             if not robots:
                 continue
-            colour = np.r_[PALETTE[k % len(PALETTE)], 1.0]
             for s in robot:
                 b = fr.body_q[self._body[s]]
                 rb = quat_to_mat(b[3:])
@@ -172,7 +181,7 @@ class SimRenderer:
                 mat = rb @ quat_to_mat(tf[3:])
                 kind, sc = self._kinds[s], fr.shape_scale[s]
                 size = sc if kind == BOX else (sc[0], sc[1], 0) if kind == CAPSULE else (sc[0], 0, 0)
-                rgba = colour * np.array([0.6, 0.6, 0.6, 1.0]) if self._body[s] in self._trunk_set else colour
+                rgba = np.r_[robot_rgb(k, self._body[s] in self._trunk_set), 1.0]
                 self._add(scene, kind, size, pos, mat, rgba)
         return self.renderer.render().copy()
 

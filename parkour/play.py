@@ -4,12 +4,22 @@ One robot per ξ of ``play.xi`` (or ``morphology.xi``, or the nominal robot) run
 policy on the same tile (``play.tile_type`` at ``play.level``), each in its own world of one simulation, drawn side
 by side by envs.render from a chase camera. Written to the run dir: play.mp4, play.gif (small, for docs), strip.png
 (a picture every ``play.snapshot_every_s``, paper Fig. 7) and frames.json (time, trunk positions, episode ends).
-Bad input, and a machine without an offscreen renderer, are one line and exit 2.
+
+With ``play.web=true`` (the default) also ``play.web_dir`` (web/): a 3D recording of the same run by Newton's viser
+viewer (envs/web_recording.py: every robot's own simulated legs, its terrain boxes) and viser's static client, to
+scrub and orbit in a browser. Browsers do not fetch it over file://: ``play.serve=true`` serves the directory over
+HTTP on ``play.serve_host``:``play.serve_port`` once the run is written and prints the page's address, e.g.
+http://127.0.0.1:8000/index.html?playbackPath=recording.viser, until Ctrl-C; a run dir's web/ written before is
+served the same way by ``python -m http.server -b 127.0.0.1 -d RUN_DIR/web 8000``.
+
+Bad input (a port already in use included), a machine without an offscreen renderer, and play.web without viser
+are one line and exit 2.
 """
 
 from __future__ import annotations
 
 import envs.render as render  # noqa: I001  (first: it selects MuJoCo's offscreen backend before MuJoCo is imported)
+import envs.web_recording as web
 
 import json
 import sys
@@ -20,10 +30,12 @@ import torch
 from omegaconf import OmegaConf
 
 from parkour import jobs
+from parkour.errors import sigterm_as_interrupt
 
 USAGE = """usage: python -m parkour.play checkpoint=PATH [key=value ...]   (overrides of conf/play.yaml)
   e.g. checkpoint=checkpoints/generalist/model.pt task=long_jump play.level=6
-       "play.xi=[[1,1,1,1],[0.8,0.8,1.3,1.3]]" play.seconds=6"""
+       "play.xi=[[1,1,1,1],[0.8,0.8,1.3,1.3]]" play.seconds=6
+       play.serve=true   (then serve the run dir's 3D web recording: open the address it prints)"""
 
 
 def robots(cfg) -> np.ndarray:
@@ -86,9 +98,10 @@ def write_strip(frames: list[np.ndarray], times: list[float], columns: int, path
     sheet.save(path)
 
 
-def record(cfg) -> dict:
+def record(cfg, web_dir: Path | None = None) -> dict:
     """Run the robots of ``cfg`` (conf/play.yaml composed) and render them: dict(frames, snapshots, snapshot_t,
-    rows (per frame: time, trunk positions, their pixels, episode ends), meta)."""
+    rows (per frame: time, trunk positions, their pixels, episode ends), meta, web (the paths of the web recording
+    written to ``web_dir``, if one is given; else empty))."""
     from envs.morphology import MorphologyError
 
     pc = cfg.play
@@ -100,12 +113,15 @@ def record(cfg) -> dict:
         raise jobs.JobError("play needs checkpoint=PATH")
     ckpt = jobs.read_checkpoint(cfg.checkpoint)
     jobs.precheck_algo(ckpt, cfg.checkpoint, cfg)
-    if float(pc.seconds) <= 0 or int(pc.fps) <= 0:
-        raise jobs.JobError(f"play.seconds and play.fps must be > 0 (got {pc.seconds}, {pc.fps})")
+    if float(pc.seconds) <= 0 or int(pc.fps) <= 0 or int(pc.web_fps) <= 0:
+        raise jobs.JobError(f"play.seconds, play.fps and play.web_fps must be > 0 (got {pc.seconds}, {pc.fps}, "
+                            f"{pc.web_fps})")
     if int(pc.width) % 2 or int(pc.height) % 2 or min(int(pc.width), int(pc.height)) < 16:
         raise jobs.JobError(f"play.width and play.height must be even and >= 16 (H.264), got {pc.width} x {pc.height}")
     lv, col = tile(cfg, pc.tile_type, int(pc.level))
     render.check_available()  # before the (slow) env build
+    if web_dir is not None:
+        web.check_available()
     cfg = jobs.with_xi(cfg, None)
     cfg.env.num_envs = len(xis)
     jobs.configure_torch(cfg)
@@ -119,7 +135,10 @@ def record(cfg) -> dict:
     rnd = render.SimRenderer(env.sim, range(n), int(pc.width), int(pc.height), float(pc.spacing),
                              floor=float(env._box_floor), distance=float(cam.distance), azimuth=float(cam.azimuth),
                              elevation=float(cam.elevation))
+    recorder = web.WebRecorder(env.sim, web_dir, str(pc.web_recording), float(pc.spacing), float(cam.distance),
+                               float(cam.azimuth), float(cam.elevation)) if web_dir is not None else None
     every = max(1, round(1.0 / (float(pc.fps) * env.dt)))
+    web_every = max(1, round(1.0 / (float(pc.web_fps) * env.dt)))
     snap_every = max(1, round(float(pc.snapshot_every_s) / env.dt))
     steps = int(round(float(pc.seconds) / env.dt))
     frames, snaps, snap_t, rows = [], [], [], []
@@ -137,15 +156,18 @@ def record(cfg) -> dict:
                 if k % snap_every == 0:
                     snaps.append(img)
                     snap_t.append(fr.t)
+            if recorder is not None and k % web_every == 0:
+                recorder.log(k * env.dt)
             if k == steps:
                 break
             obs, _, dones, _ = env.step(policy(obs))
             if bool(dones.any()) and rows:
                 rows[-1].setdefault("episode_ends", []).extend(torch.nonzero(dones).flatten().tolist())
     rnd.close()
+    web_paths = recorder.close() if recorder is not None else {}
     meta = {"checkpoint": str(cfg.checkpoint), "task": str(cfg.task.name), "xi": xis.tolist(), "level": lv,
             "tile_type": str(pc.tile_type), "fps": int(pc.fps), "width": int(pc.width), "height": int(pc.height)}
-    return {"frames": frames, "snapshots": snaps, "snapshot_t": snap_t, "rows": rows, "meta": meta}
+    return {"frames": frames, "snapshots": snaps, "snapshot_t": snap_t, "rows": rows, "meta": meta, "web": web_paths}
 
 
 def side_by_side(recordings: list[dict]) -> dict:
@@ -171,12 +193,35 @@ def write(rec: dict, pc, run_dir: Path, stem: str = "play") -> dict:
 
 def play(cfg, run_dir: Path, log=print) -> dict:
     """Run, record and write (module docstring); returns the paths written."""
-    rec = record(cfg)
-    out = write(rec, cfg.play, run_dir)
+    rec = record(cfg, run_dir / str(cfg.play.web_dir) if cfg.play.web else None)
+    out = {**write(rec, cfg.play, run_dir), **rec["web"]}
     m = rec["meta"]
     log(f"[play] {len(rec['frames'])} frames of {len(m['xi'])} robot(s) on a {m['tile_type']} tile of level "
         f"{m['level']}: " + ", ".join(f"{k} {v}" for k, v in out.items()))
     return out
+
+
+def open_server(cfg, run_dir: Path):
+    """The HTTP server of the run's web recording (``play.serve``), bound now."""
+    pc = cfg.play
+    if not pc.web:
+        raise jobs.JobError("play.serve=true serves the web recording: it needs play.web=true")
+    port = pc.serve_port
+    if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+        raise jobs.JobError(f"play.serve_port must be an integer in [0, 65535], got {port!r}")
+    return web.open_server(run_dir / str(pc.web_dir), str(pc.serve_host), port)
+
+
+def serve(server, recording: str) -> None:
+    """Serve until Ctrl-C (or SIGTERM)."""
+    print(f"[play] serving the web recording at {web.url(server, recording)} (Ctrl-C stops)", flush=True)
+    try:
+        with sigterm_as_interrupt():
+            server.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.server_close()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -186,14 +231,21 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     from envs.morphology import MorphologyError
 
+    server = None
     try:
         cfg, run_dir = jobs.compose_job("play", args)
         jobs.validate_job_config(cfg)
+        if cfg.play.serve:  # bound before the run: a port in use is an error now, not minutes later
+            server = open_server(cfg, run_dir)
         jobs.claim_run_dir(run_dir, resume=False)
         play(cfg, run_dir)
-    except (jobs.JobError, MorphologyError, render.RenderError) as e:
+    except (jobs.JobError, MorphologyError, render.RenderError, web.WebError) as e:
         print(f"play: error: {jobs.one_line(e)}", file=sys.stderr)
+        if server is not None:
+            server.server_close()
         return 2
+    if server is not None:
+        serve(server, str(cfg.play.web_recording))
     return 0
 
 
