@@ -17,9 +17,7 @@ from __future__ import annotations
 
 import json
 import shutil
-import signal
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -27,7 +25,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from codesign.offline.policy import KINDS
-from parkour.cli import _raise_interrupt
+from parkour.errors import sigterm_as_interrupt
 from codesign.space import CodesignError
 
 IDENTITY = ("method", "task", "morphologies", "generalist", "expert_iterations", "collect_steps", "num_envs",
@@ -166,14 +164,12 @@ def main(argv: list[str] | None = None) -> int:
         print(__doc__.strip() + "\n\nHydra overrides of conf/offline.yaml, e.g. offline.method=eat device=cuda:0 "
               "env.num_envs=256 offline.train_steps=100000 out_dir=runs/offline/x")
         return 0
-    previous = None
-    if threading.current_thread() is threading.main_thread():  # SIGTERM stops like Ctrl-C: the learner saves
-        previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
-        cfg, _ = jobs.compose_job("offline", argv)
-        with open_dict(cfg):
-            cfg.job = "offline"
-        main_job(cfg)
+        with sigterm_as_interrupt():  # SIGTERM stops like Ctrl-C: the learner saves
+            cfg, _ = jobs.compose_job("offline", argv)
+            with open_dict(cfg):
+                cfg.job = "offline"
+            main_job(cfg)
         return 0
     except (CodesignError, jobs.JobError, MorphologyError) as e:
         print(f"codesign.offline: error: {jobs.one_line(e)}", file=sys.stderr)
@@ -181,9 +177,6 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("codesign.offline: interrupted; rerun the same command to resume", file=sys.stderr)
         return 130
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":
