@@ -33,7 +33,7 @@ class TemporalDR:
 
     def attach(self, runner, cfg) -> None:
         self.total = int(cfg.runner.max_iterations)
-        env = self.env = runner.env
+        self.env = runner.env
         start = 0 if runner.current_learning_iteration is None else runner.current_learning_iteration + 1
         # The env starts on xis[0]; a resumed run starts on the morphology its iteration belongs to.
         k = switch_index(start, self.total, len(self.xis))
