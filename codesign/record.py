@@ -77,6 +77,12 @@ def read_record(path: Path) -> tuple[dict | None, list[dict], int]:
         if events[0].get("type") != "meta":
             raise CodesignError(f"{path}: first line is not a co-design meta record; not a co-design record")
         meta, events = events[0], events[1:]
+        dim = len(meta.get("xi_names") or ()) or None
+        for e in events:  # a ξ of another length would crash the GP and the report much later
+            xi = e.get("xi")
+            if dim is not None and xi is not None and (not isinstance(xi, list) or len(xi) != dim):
+                raise CodesignError(f"{path}: the {e.get('type')} line of trial {e.get('trial')} has ξ={xi}, this "
+                                    f"record's morphologies have {dim} values (record damaged)")
     return meta, events, torn
 
 

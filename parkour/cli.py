@@ -35,6 +35,9 @@ def _run(job: str, argv: list[str]) -> int:
         overrides = jobs.resume_overrides(run_dir, overrides)
         cfg, _ = jobs.compose_job(job, overrides + [f"hydra.run.dir={run_dir}", "resume=true"])
     jobs.validate_job_config(cfg)
+    jobs.check_writable(run_dir)
+    if job == "evaluate" and cfg.evaluate.out_json:
+        jobs.check_writable(Path(str(cfg.evaluate.out_json)).parent, "directory of evaluate.out_json")
     saved = [o for o in overrides if jobs._override_key(o) not in jobs.RUN_LOCATION_KEYS]
 
     if job == "pretrain":

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from pathlib import Path
 
@@ -77,8 +78,21 @@ def env_xi(env) -> np.ndarray | None:
     return None if xi is None else torch.as_tensor(xi).detach().cpu().numpy()
 
 
+def check_writable(path: Path, what: str = "run dir") -> None:
+    """``path`` (a directory to create or fill) can be written: its nearest existing ancestor is a writable
+    directory. Checked before any work, so an evaluation does not find out at its end."""
+    p = Path(path).expanduser().absolute()
+    while not p.exists():
+        p = p.parent
+    if not p.is_dir():
+        raise JobError(f"cannot create the {what} {path}: {p} is not a directory")
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise JobError(f"cannot write the {what} {path}: {p} is not writable")
+
+
 def claim_run_dir(run_dir: Path, resume: bool) -> None:
-    """Make sure starting a run in run_dir overwrites nothing (resume continues it instead)."""
+    """Make sure starting a run in run_dir overwrites nothing (resume continues it instead) and can write there."""
+    check_writable(run_dir)
     if resume:
         return
     if run_dir.exists() and any(run_dir.iterdir()):

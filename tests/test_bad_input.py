@@ -261,3 +261,24 @@ def test_a_run_dir_with_trials_but_no_record_is_refused(tmp_path):
     with pytest.raises(CodesignError, match="no record"):
         TrialRecord(tmp_path, meta)
     assert (tmp_path / RECORD_NAME).read_text() == "" and (tmp_path / "trials" / "0000").is_dir()
+
+
+def test_a_run_dir_that_cannot_be_created_is_refused_before_the_evaluation(tmp_path, capsys):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a directory")
+    err = _fails("evaluate", [*SMOKE, *NEEDS["evaluate"], f"hydra.run.dir={blocker / 'run'}"], capsys)
+    assert "is not a directory" in err
+    assert blocker.read_text() == "not a directory"
+
+
+def test_a_record_line_with_a_xi_of_another_length_is_one_clear_error(tmp_path):
+    from codesign.space import CodesignError, SearchSpace
+    from codesign.record import TrialRecord
+
+    space = SearchSpace.from_bounds([0.6, 1.4])
+    meta = {"task": "t", "bounds": space.bounds, "method": "ours", "xi_names": list(space.names)}
+    with TrialRecord(tmp_path, meta) as rec:
+        rec.append({"type": "pending", "trial": 0, "attempt": 0, "source": "sobol", "xi": [1.0, 1.0],
+                    "xi_unit": [0.5, 0.5], "bo_s": 0.0})
+    with pytest.raises(CodesignError, match="record damaged"):
+        read_record(tmp_path / RECORD_NAME)
