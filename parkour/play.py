@@ -119,9 +119,9 @@ def record(cfg, web_dir: Path | None = None) -> dict:
     if int(pc.width) % 2 or int(pc.height) % 2 or min(int(pc.width), int(pc.height)) < 16:
         raise jobs.JobError(f"play.width and play.height must be even and >= 16 (H.264), got {pc.width} x {pc.height}")
     lv, col = tile(cfg, pc.tile_type, int(pc.level))
-    render.check_available()  # before the (slow) env build
-    if web_dir is not None:
+    if web_dir is not None:  # both before the (slow) env build; viser first: its check imports nothing of MuJoCo's
         web.check_available()
+    render.check_available()
     cfg = jobs.with_xi(cfg, None)
     cfg.env.num_envs = len(xis)
     jobs.configure_torch(cfg)
