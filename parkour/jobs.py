@@ -40,6 +40,7 @@ from parkour.checkpoints import (  # noqa: F401  (re-exported)
 from parkour.distributed import is_main_process
 from parkour.errors import JobError, one_line  # noqa: F401  (re-exported)
 from parkour.fileio import atomic_write_json
+from parkour.runlog import trim_progress
 from parkour.job_config import (  # noqa: F401  (re-exported)
     CONF_DIR,
     REPO,
@@ -164,6 +165,8 @@ def train(cfg: DictConfig, run_dir: Path, init_checkpoint: str | None = None, ov
         load_cfg = {**runner.alg.get_default_load_cfg(), "optimizer": False} if fresh_optimizer else None
         runner.alg.load(ckpt, load_cfg, strict=True)
         runner.current_learning_iteration = int(ckpt["iter"])
+        if main:
+            trim_progress(run_dir, int(ckpt["iter"]))
         restored = ""
         if ckpt.get("env_state") is not None and hasattr(env, "load_curriculum_state"):
             # With torchrun every rank gets rank 0's levels (its robots are the ones saved): same distribution.

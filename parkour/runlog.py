@@ -17,6 +17,29 @@ import numpy as np
 from parkour.fileio import atomic_open
 
 
+def trim_progress(run_dir: Path, last_it: int) -> int:
+    """Before a resume from the checkpoint of iteration ``last_it``: the progress.jsonl rows of later iterations
+    (logged after that checkpoint by the run that was killed, and about to be trained again) move to
+    progress.superseded.jsonl, so the log holds each iteration once. Returns how many rows moved."""
+    path = Path(run_dir) / "progress.jsonl"
+    if not path.is_file():
+        return 0
+    keep, later = [], []
+    for line in path.read_text().splitlines():
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:  # a line cut by the kill
+            later.append(line)
+            continue
+        (keep if int(row.get("it", -1)) <= last_it else later).append(line)
+    if later:
+        with open(Path(run_dir) / "progress.superseded.jsonl", "a") as f:
+            f.write("".join(f"{ln}\n" for ln in later))
+        with atomic_open(path) as f:
+            f.write("".join(f"{ln}\n" for ln in keep))
+    return len(later)
+
+
 def progress_rows(run_dir: Path, metric: str | None = None) -> list[dict]:
     """The rows of run_dir/progress.jsonl (with ``metric``: those where it is not null), one per iteration in
     order: a resumed run may have appended an iteration twice (the last such row of an iteration wins), and a line

@@ -133,6 +133,7 @@ def test_resume_after_kill_continues_iteration_count(tmp_path):
     assert final["iter"] == 11
     its = [json.loads(l)["it"] for l in (run / "progress.jsonl").read_text().splitlines()]
     assert its[-(11 - k):] == list(range(k + 1, 12))  # the resumed run started right after the last checkpoint
+    assert its == list(range(12))  # every iteration once: rows the killed run logged after model_k were set aside
 
 
 def test_resume_puts_every_robot_back_on_its_terrain_level(tmp_path, monkeypatch, capsys):
