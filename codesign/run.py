@@ -39,11 +39,11 @@ def task_name(cfg: DictConfig) -> str:
     return str(name)
 
 
-def _integer(node: DictConfig, key: str) -> int:
-    value = node[key]
+def _integer(cfg: DictConfig, key: str) -> int:
+    """cfg's value at the dotted ``key``, which must be an integer."""
+    value = OmegaConf.select(cfg, key)
     if isinstance(value, bool) or not isinstance(value, int):
-        where = "" if node is node._get_root() else "codesign."
-        raise CodesignError(f"{where}{key} must be an integer, got {value!r}")
+        raise CodesignError(f"{key} must be an integer, got {value!r}")
     return value
 
 
@@ -55,9 +55,10 @@ def prepare(cfg: DictConfig, real_candidates: bool = True):
     if method not in METHODS:
         raise CodesignError(f"codesign.method must be one of {list(METHODS)}, got {method!r}")
     space = SearchSpace.from_bounds(cfg.morphology.bounds, limits=cd.limits)
-    settings = LoopSettings(n_trials=_integer(cd, "n_trials"), n_init=_integer(cd, "n_init"), q=_integer(cd, "q"),
-                            workers=_integer(cd, "workers"), seed=_integer(cfg, "seed"),
-                            max_consecutive_failures=_integer(cd, "max_consecutive_failures"),
+    settings = LoopSettings(n_trials=_integer(cfg, "codesign.n_trials"), n_init=_integer(cfg, "codesign.n_init"),
+                            q=_integer(cfg, "codesign.q"), workers=_integer(cfg, "codesign.workers"),
+                            seed=_integer(cfg, "seed"),
+                            max_consecutive_failures=_integer(cfg, "codesign.max_consecutive_failures"),
                             retry_failed=bool(cd.retry_failed)).check()
     if str(cd.dispatch) != "local":
         # one submitit job (a process of its own) per candidate: the whole q-batch runs at once

@@ -39,8 +39,9 @@ def compose(name: str | None, overrides=(), *, run_dir: bool = False) -> DictCon
     return cfg
 
 
-def device_error(device: str) -> str | None:
-    """Why ``device`` cannot run here (a one-line message), or None: cpu, or a CUDA device this machine has."""
+def device_error(device: str, here: bool = True) -> str | None:
+    """Why ``device`` cannot run here (a one-line message), or None: cpu, or a CUDA device this machine has.
+    ``here=False`` (a job that runs on another machine): only its spelling is checked."""
     import re
 
     import torch
@@ -50,6 +51,8 @@ def device_error(device: str) -> str | None:
     m = re.fullmatch(r"cuda(?::(\d+))?", device)
     if m is None:
         return f"device must be cpu, cuda or cuda:N, got {device!r}"
+    if not here:
+        return None
     if not torch.cuda.is_available():
         return (f"device={device} but torch sees no CUDA device here (CPU build of torch, or no GPU visible): "
                 "pass device=cpu")

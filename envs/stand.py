@@ -58,7 +58,7 @@ def main(argv=None) -> int:
     if not args.seconds > 0:
         print("error: --seconds must be positive", file=sys.stderr)
         return 2
-    from envs.config import device_error
+    from envs.config import compose, device_error
 
     if (why := device_error(args.device)) is not None:
         print(f"error: {why}", file=sys.stderr)
@@ -66,10 +66,10 @@ def main(argv=None) -> int:
 
     from omegaconf import OmegaConf
 
-    from envs.config import compose
     from envs.sim import QuadrupedSim
 
-    sim = QuadrupedSim(xi, cfg=OmegaConf.load(args.config) if args.config else compose("sim/default"), device=args.device)
+    cfg = OmegaConf.load(args.config) if args.config else compose("sim/default")
+    sim = QuadrupedSim(xi, cfg=cfg, device=args.device)
     target = sim.default_joint_pos.expand(sim.num_envs, -1).clone()
     for _ in range(max(1, round(args.seconds / sim.policy_dt))):
         sim.step(target)

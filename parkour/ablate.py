@@ -25,6 +25,7 @@ from envs.config import compose
 from parkour.fileio import atomic_write_json
 from parkour.runlog import progress_rows
 
+
 def read_rows(run_dir: Path) -> list[dict]:
     """A run's progress rows so far ([] before its first iteration)."""
     return progress_rows(run_dir) if (Path(run_dir) / "progress.jsonl").is_file() else []

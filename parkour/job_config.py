@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import random
-import re
 from pathlib import Path
 
 import numpy as np
@@ -119,8 +118,8 @@ def validate_job_config(cfg: DictConfig, check_device: bool = True) -> None:
     device = str(value("device"))
     if check_device:
         _checked_device(device)
-    elif re.fullmatch(r"cpu|cuda(:\d+)?", device) is None:
-        raise JobError(f"device must be cpu, cuda or cuda:N, got {device!r}")
+    elif (why := device_error(device, here=False)) is not None:
+        raise JobError(why)
     try:
         validate_bounds(value("morphology.bounds"))
     except MorphologyError as e:

@@ -12,6 +12,8 @@ from collections.abc import Mapping
 
 from omegaconf import DictConfig, OmegaConf
 
+from parkour.algorithms.cuda_graphs import FLAGS, class_name_with_cuda_graphs
+
 # Keys of the ``algo`` group that are ours, not constructor kwargs of the rsl-rl algorithm class.
 ALGO_META_KEYS = ("name", "actor", "critic", "description")
 # Keys of the ``runner`` group that rsl-rl reads.
@@ -33,10 +35,8 @@ def build_train_cfg(algo: Mapping, runner: Mapping, run_name: str | None = None)
         raise ValueError("algo config needs class_name")
     # CUDA graphs are a layer over the algorithm, not part of it: with either switch on, the algorithm composed with
     # parkour.algorithms.cuda_graphs.CudaGraphs (which takes the switches; on the CPU it runs rsl-rl's act/update).
-    flags = {k: bool(algorithm.pop(k)) for k in ("cuda_graph_update", "cuda_graph_act") if k in algorithm}
+    flags = {k: bool(algorithm.pop(k)) for k in FLAGS if k in algorithm}
     if any(flags.values()):
-        from parkour.algorithms.cuda_graphs import class_name_with_cuda_graphs
-
         algorithm.update(class_name=class_name_with_cuda_graphs(algorithm["class_name"]), **flags)
     train_cfg = {k: runner[k] for k in RUNNER_KEYS if k in runner}
     train_cfg.update(actor=algo["actor"], critic=algo["critic"], algorithm=algorithm)

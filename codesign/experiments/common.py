@@ -18,7 +18,6 @@ from parkour.fileio import atomic_write_json
 from parkour.runlog import write_csv  # noqa: F401  (re-exported: moved to parkour.runlog)
 
 
-
 def load_settings(name: str) -> dict:
     """conf/experiments/<name>.yaml (envs.config.compose) as a plain dict."""
     from omegaconf import OmegaConf

@@ -20,7 +20,7 @@ import parkour.algorithms as algorithms
 from parkour.algorithms.graphed_act import GraphedAct
 from parkour.algorithms.graphed_update import GraphedUpdate, unsupported_reason
 
-FLAGS = ("cuda_graph_update", "cuda_graph_act")
+FLAGS = ("cuda_graph_update", "cuda_graph_act")  # the config switches CudaGraphs takes
 
 
 class CudaGraphs(PPO):
