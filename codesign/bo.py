@@ -37,13 +37,13 @@ def observation_noise(y: np.ndarray, stderr: np.ndarray | None, cfg) -> np.ndarr
     relative to the spread of y keeps the fixed-noise GP from being asked to interpolate exactly (ill-conditioned
     when two trials are close).
     """
-    if str(cfg.get("noise", "observed")) != "observed" or stderr is None:
+    if str(cfg["noise"]) != "observed" or stderr is None:
         return None
     stderr = np.asarray(stderr, dtype=np.float64)
     if stderr.shape != y.shape or not np.all(np.isfinite(stderr)):
         return None
     spread = float(np.std(y)) if len(y) > 1 else 1.0
-    floor = (float(cfg.get("min_noise_rel", 1e-3)) * max(spread, 1e-9)) ** 2
+    floor = (float(cfg["min_noise_rel"]) * max(spread, 1e-9)) ** 2
     return np.maximum(stderr**2, floor)
 
 
@@ -70,7 +70,7 @@ def propose(x: np.ndarray, y: np.ndarray, stderr: np.ndarray | None, q: int, cfg
     torch.manual_seed(int(seed))  # optimize_acqf's raw samples / restarts: same record -> same proposal
     model = fit_model(x, y, observation_noise(y, stderr, cfg))
     X = torch.as_tensor(x, dtype=DTYPE)
-    sampler = SobolQMCNormalSampler(sample_shape=torch.Size([int(cfg.get("mc_samples", 256))]), seed=int(seed))
+    sampler = SobolQMCNormalSampler(sample_shape=torch.Size([int(cfg["mc_samples"])]), seed=int(seed))
     X_pending = None if pending is None or len(pending) == 0 else torch.as_tensor(pending, dtype=DTYPE)
     acq = qLogNoisyExpectedImprovement(model=model, X_baseline=X, sampler=sampler, X_pending=X_pending,
                                        prune_baseline=True)
@@ -78,9 +78,9 @@ def propose(x: np.ndarray, y: np.ndarray, stderr: np.ndarray | None, q: int, cfg
     bounds = torch.stack([torch.zeros(d, dtype=DTYPE), torch.ones(d, dtype=DTYPE)])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        cand, _ = optimize_acqf(acq, bounds=bounds, q=int(q), num_restarts=int(cfg.get("num_restarts", 10)),
-                                raw_samples=int(cfg.get("raw_samples", 256)),
-                                sequential=bool(cfg.get("sequential", True)))
+        cand, _ = optimize_acqf(acq, bounds=bounds, q=int(q), num_restarts=int(cfg["num_restarts"]),
+                                raw_samples=int(cfg["raw_samples"]),
+                                sequential=bool(cfg["sequential"]))
     return cand.detach().cpu().numpy().reshape(int(q), d)
 
 

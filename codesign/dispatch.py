@@ -273,7 +273,7 @@ def _cuda_count() -> int:
 
 def check_device(cfg, mode: str, gpus_per_job: int) -> None:
     """A job that owns exactly one GPU sees it as cuda:0; any other cuda:k would point at nothing."""
-    device = str(cfg.get("device", "cpu"))
+    device = str(cfg.device)
     wants_gpu = mode == "gpus" or (mode in ("slurm", "submitit_local") and gpus_per_job >= 1)
     if wants_gpu and device not in ("cuda", "cuda:0"):
         raise CodesignError(f"codesign.dispatch={mode} gives each candidate job its own GPU, visible as cuda:0: "
@@ -286,21 +286,20 @@ def check_device(cfg, mode: str, gpus_per_job: int) -> None:
 def build_dispatch(cfg, inner: Callable) -> SubmititDispatch | None:
     """The dispatcher of cfg.codesign (None for dispatch=local).  ``inner`` runs inside each job."""
     cd = cfg.codesign
-    mode = str(cd.get("dispatch", "local"))
+    mode = str(cd.dispatch)
     if mode not in MODES:
         raise CodesignError(f"codesign.dispatch must be one of {list(MODES)}, got {mode!r}")
     if mode == "local":
         return None
-    d = cd.get("dispatcher") or {}
     from omegaconf import OmegaConf
 
-    d = OmegaConf.to_container(d, resolve=True) if OmegaConf.is_config(d) else dict(d)
-    gpj = int(d.get("gpus_per_job", 0) if mode != "slurm" else (d.get("slurm") or {}).get("gpus_per_job", 1) or 0)
+    d = OmegaConf.to_container(cd.dispatcher, resolve=True) if OmegaConf.is_config(cd.dispatcher) else dict(cd.dispatcher)
+    gpj = int((d["gpus_per_job"] if mode != "slurm" else d["slurm"]["gpus_per_job"]) or 0)
     check_device(cfg, mode, gpj)
-    timeout_min = d.get("timeout_min")
-    if cd.get("candidate_timeout_s"):
+    timeout_min = d["timeout_min"]
+    if cd.candidate_timeout_s:
         timeout_min = float(cd.candidate_timeout_s) / 60.0
-    return SubmititDispatch(inner, mode, timeout_min=float(timeout_min or 120), gpus=d.get("gpus"),
-                            gpus_per_job=gpj, slurm=d.get("slurm"),
-                            results_timeout_s=float(d.get("results_timeout_s", 15)),
-                            poll_s=float(d.get("poll_s", 1.0)))
+    return SubmititDispatch(inner, mode, timeout_min=float(timeout_min), gpus=d["gpus"],
+                            gpus_per_job=gpj, slurm=d["slurm"],
+                            results_timeout_s=float(d["results_timeout_s"]),
+                            poll_s=float(d["poll_s"]))

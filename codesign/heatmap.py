@@ -155,22 +155,22 @@ def run_heatmap(cfg: DictConfig, fitness: Callable | None = None, log: Callable[
     if fitness is None:
         fcfg = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
         with open_dict(fcfg):  # evaluate_candidate reads its per-half overrides from codesign.{finetune,evaluate}
-            fcfg.codesign = {"finetune": hm.get("finetune_overrides") or {}, "evaluate": {}}
+            fcfg.codesign = {"finetune": hm.finetune_overrides or {}, "evaluate": {}}
         check_candidate_configs(fcfg, method)
-        fitness = ParkourFitness(fcfg, method, checkpoint, mode=str(hm.get("candidate_mode", "inprocess")),
-                                 timeout_s=hm.get("candidate_timeout_s"), reuse_env=bool(hm.get("reuse_env", False)))
+        fitness = ParkourFitness(fcfg, method, checkpoint, mode=str(hm.candidate_mode),
+                                 timeout_s=hm.candidate_timeout_s, reuse_env=bool(hm.reuse_env))
     n_cells = len(values) ** 2
     workers = int(hm.workers)
-    if workers > 1 and str(hm.get("candidate_mode", "inprocess")) != "subprocess":
+    if workers > 1 and str(hm.candidate_mode) != "subprocess":
         raise CodesignError("heatmap.workers > 1 needs heatmap.candidate_mode=subprocess")
-    with TrialRecord(out_dir, meta, resume=bool(cfg.get("resume", True)), identity_keys=IDENTITY) as record:
+    with TrialRecord(out_dir, meta, resume=bool(cfg.resume), identity_keys=IDENTITY) as record:
         log(f"[heatmap] {n_cells} cells, task={meta['task']} policy={checkpoint} "
             f"({'fine-tuned per cell' if finetune else 'as is'}) -> {out_dir}")
         settings = LoopSettings(n_trials=n_cells, n_init=n_cells, q=workers, workers=workers,
                                 max_consecutive_failures=int(hm.max_consecutive_failures),
                                 retry_failed=bool(hm.retry_failed))
         GridLoop(record, space, fitness, settings, values=values, log=log).run()
-    csv_path, png = write_outputs(out_dir, hm.get("title"))
+    csv_path, png = write_outputs(out_dir, hm.title)
     log(f"[heatmap] {csv_path}\n[heatmap] {png}")
     return out_dir
 

@@ -149,7 +149,7 @@ class CodesignLoop:
         se = [t.get("stderr") for t in done]
         stderr = None if any(s is None for s in se) else np.array(se, dtype=np.float64)
         failed = [t for t in fin if t["status"] == "failed"]
-        if failed and len(y) and self.bo_cfg.get("failed_policy", "skip") == "worst":
+        if failed and len(y) and self.bo_cfg["failed_policy"] == "worst":
             # A morphology whose fine-tune crashes is a bad design: tell the GP so, with the worst fitness seen.
             x = np.concatenate([x, [self.space.to_unit(t["xi"]) for t in failed]])
             y = np.concatenate([y, np.full(len(failed), y.min())])
@@ -172,7 +172,7 @@ class CodesignLoop:
         else:
             k = min(self.s.q, remaining)
             failed = None
-            if self.bo_cfg.get("failed_policy", "skip") == "pending":
+            if self.bo_cfg["failed_policy"] == "pending":
                 # Failed ξ have no fitness for the GP, but as "pending" points qLogNEI counts them as already
                 # covered, so it does not propose the same crashing morphology again and again.
                 failed = np.array([self.space.to_unit(t["xi"]) for t in self.record.finished()

@@ -14,9 +14,11 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from omegaconf import OmegaConf
 
 from codesign.record import finished_trials, load_run, pending_trials
 from codesign.space import CodesignError, SearchSpace
+from envs.config import compose
 from parkour.fileio import atomic_write_text
 
 
@@ -94,7 +96,7 @@ def plot_best_so_far(summary: dict, path: Path) -> None:
     plt.close(fig)
 
 
-def plot_xi_pairs(summary: dict, path: Path, bo_cfg: dict | None = None) -> None:
+def plot_xi_pairs(summary: dict, path: Path, bo_cfg: dict) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -121,7 +123,7 @@ def plot_xi_pairs(summary: dict, path: Path, bo_cfg: dict | None = None) -> None
                 gi, gj = np.meshgrid(grid, grid)
                 u = np.tile(space.to_unit(best), (gi.size, 1))
                 u[:, i], u[:, j] = gi.ravel(), gj.ravel()
-                mean, _ = posterior_mean(space.to_unit(X), y, stderr, u, bo_cfg or {})
+                mean, _ = posterior_mean(space.to_unit(X), y, stderr, u, bo_cfg)
                 ax.contourf(space.from_unit(gi), space.from_unit(gj), mean.reshape(gi.shape), levels=15,
                             cmap="viridis", alpha=0.35, vmin=vmin, vmax=vmax)
             except Exception as e:  # the plot of the data must not depend on the GP fitting
@@ -194,7 +196,7 @@ def render_markdown(summary: dict) -> str:
     return "\n".join(lines)
 
 
-def _gp_best(summary: dict, bo_cfg: dict | None) -> dict | None:
+def _gp_best(summary: dict, bo_cfg: dict) -> dict | None:
     """The finished trial with the highest GP posterior mean (needs >= 3 successful trials)."""
     done = summary["done"]
     if len(done) < 3:
@@ -207,15 +209,25 @@ def _gp_best(summary: dict, bo_cfg: dict | None) -> dict | None:
         u = np.array([space.to_unit(t["xi"]) for t in done])
         y = np.array([t["fitness"] for t in done])
         se = [t.get("stderr") for t in done]
-        mean, _ = posterior_mean(u, y, None if any(v is None for v in se) else np.array(se, float), u, bo_cfg or {})
+        mean, _ = posterior_mean(u, y, None if any(v is None for v in se) else np.array(se, float), u, bo_cfg)
     except Exception:
         return None
     k = int(np.argmax(mean))
     return {**done[k], "mean": float(mean[k])}
 
 
+def run_bo_settings(run_dir: Path) -> dict:
+    """The GP settings the run used (codesign.bo of its config.yaml), else those of conf/codesign/default.yaml."""
+    saved = Path(run_dir) / "config.yaml"
+    cfg = OmegaConf.load(saved) if saved.is_file() else None
+    bo = OmegaConf.select(cfg, "codesign.bo") if cfg is not None else None
+    return OmegaConf.to_container(bo if bo is not None else compose("codesign/default").bo, resolve=True)
+
+
 def write_report(run_dir: Path, bo_cfg: dict | None = None) -> Path:
+    """report.md and its plots in run_dir; ``bo_cfg`` None: the run's own GP settings (run_bo_settings)."""
     run_dir = Path(run_dir)
+    bo_cfg = run_bo_settings(run_dir) if bo_cfg is None else bo_cfg
     meta, events = load_run(run_dir)
     summary = summarize(meta, events)
     summary["gp_best"] = _gp_best(summary, bo_cfg)

@@ -67,7 +67,7 @@ def temporal_xi(dr_cfg) -> np.ndarray:
 
 def initial_xi(cfg, n: int, rng: np.random.Generator) -> np.ndarray:
     bounds = morph.validate_bounds(cfg.morphology.bounds)
-    if cfg.morphology.get("xi") is not None:
+    if cfg.morphology.xi is not None:
         return np.repeat(morph.validate_xi(list(cfg.morphology.xi), bounds)[None], n, axis=0)
     mode = str(cfg.dr.mode)
     if mode == "spatial":

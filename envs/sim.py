@@ -87,14 +87,14 @@ class QuadrupedSim:
             if n_boxes:
                 self._write_terrain_boxes(torch.arange(n), *terrain_boxes)
             self._trunk_mass = float(self.model.body_mass.numpy()[lay.trunk])
-            if not bool(c.get("native_ccd", True)):  # box-box contacts by MuJoCo's closed-form primitive
+            if not bool(c.native_ccd):  # box-box contacts by MuJoCo's closed-form primitive
                 self.model.mujoco.flag_nativeccd.assign(np.zeros(1, dtype=bool))
             self.solver = newton.solvers.SolverMuJoCo(
                 self.model, solver=str(c.solver), integrator=str(c.integrator), cone=str(c.cone),
                 iterations=int(c.iterations), ls_iterations=int(c.ls_iterations), tolerance=float(c.tolerance),
                 ccd_iterations=int(c.ccd_iterations), nconmax=int(c.nconmax), njmax=int(c.njmax),
                 use_mujoco_contacts=True)
-            if not bool(c.get("solver_limit_warnings", True)):  # configs saved before the key: warnings on
+            if not bool(c.solver_limit_warnings):
                 mute_solver_limit_warnings(self.solver.mjw_model)
             self.state_0, self.state_1 = self.model.state(), self.model.state()
             self.control = self.model.control()

@@ -174,7 +174,7 @@ def add_terrain(builder: newton.ModelBuilder, cfg, heights, resolution: float, o
     h = np.asarray(heights, dtype=np.float32)
     ny, nx = h.shape
     floor = float(h.min())
-    block = cfg.get("hfield_block")
+    block = cfg.hfield_block
     bx, by = (nx - 1, ny - 1) if block is None else (int(round(float(block[0]) / resolution)),
                                                      int(round(float(block[1]) / resolution)))
     for r0, r1 in block_bounds(ny, by):

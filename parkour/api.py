@@ -37,7 +37,7 @@ def _job_cfg(cfg: DictConfig, job: str) -> DictConfig:
 
 
 def _callbacks(cfg: DictConfig) -> list:
-    if cfg.morphology.get("xi") is None and str(cfg.dr.mode) == "temporal":
+    if cfg.morphology.xi is None and str(cfg.dr.mode) == "temporal":
         from envs.parkour_env import temporal_xi
         from parkour.temporal_dr import TemporalDR
 

@@ -46,15 +46,15 @@ def _run(job: str, argv: list[str]) -> int:
         if OmegaConf.is_missing(cfg, "checkpoint"):
             raise jobs.JobError("finetune needs checkpoint=PATH (a pretrained model_<it>.pt) or checkpoint=null "
                                 "(standard training from scratch)")
-        out = api.finetune(cfg, cfg.morphology.get("xi"), cfg.checkpoint, run_dir, overrides=saved)
+        out = api.finetune(cfg, cfg.morphology.xi, cfg.checkpoint, run_dir, overrides=saved)
     elif job == "evaluate":
         if OmegaConf.is_missing(cfg, "checkpoint") or not cfg.checkpoint:
             raise jobs.JobError("evaluate needs checkpoint=PATH")
         jobs.claim_run_dir(run_dir, resume=False)
-        target = Path(str(cfg.evaluate.get("out_json") or run_dir / "eval.json"))
+        target = Path(str(cfg.evaluate.out_json or run_dir / "eval.json"))
         if target.exists():  # an earlier result is never replaced
             raise jobs.JobError(f"evaluate.out_json={target} already exists: choose another file or remove it")
-        out = api.evaluate(cfg, cfg.morphology.get("xi"), cfg.checkpoint)
+        out = api.evaluate(cfg, cfg.morphology.xi, cfg.checkpoint)
         jobs.write_eval_json(target, out)  # only a finite result is written
         run_dir.mkdir(parents=True, exist_ok=True)  # only after success: bad input leaves no run dir
         OmegaConf.save(cfg, run_dir / "config.yaml", resolve=True)

@@ -131,7 +131,7 @@ def spatial_shard(seed: int, num_envs: int, info: RankInfo, bounds) -> np.ndarra
 
 def shards_spatial_dr(cfg: DictConfig) -> bool:
     """Whether this config samples a ξ per robot (Spatial-DR), i.e. whether there is anything to shard."""
-    return cfg.morphology.get("xi") is None and str(cfg.dr.mode) == "spatial"
+    return cfg.morphology.xi is None and str(cfg.dr.mode) == "spatial"
 
 
 def configure(cfg: DictConfig, info: RankInfo | None = None) -> tuple[DictConfig, RankInfo]:
@@ -141,12 +141,12 @@ def configure(cfg: DictConfig, info: RankInfo | None = None) -> tuple[DictConfig
         info = rank_info() if info is None else info
         if not info.distributed:
             return cfg, info
-        device = rank_device(str(cfg.get("device", "cpu")), info)
+        device = rank_device(str(cfg.device), info)
     except DistributedError as e:  # the CLI prints a JobError as one line and exits 2
         raise JobError(str(e)) from None
     out = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
     with open_dict(out):
-        base = int(out.get("seed", 0))
+        base = int(out.seed)
         out.device = device
         out.seed = rank_seed(base, info)
         out.distributed = {"world_size": info.world_size, "rank": info.rank, "local_rank": info.local_rank,

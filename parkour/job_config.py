@@ -66,7 +66,7 @@ def validate_morphology(cfg: DictConfig, required: bool) -> np.ndarray | None:
     """cfg.morphology.xi as a checked (4,) array (None if unset and not required)."""
     from envs.morphology import MorphologyError, validate_xi
 
-    xi = cfg.morphology.get("xi")
+    xi = cfg.morphology.xi
     if xi is None:
         if required:
             raise JobError(f"{cfg.job} needs a morphology: pass morphology.xi=[a,b,c,d]")
@@ -110,7 +110,7 @@ def validate_job_config(cfg: DictConfig, check_device: bool = True) -> None:
             raise JobError(f"{key} must be an integer {span}, got {v!r}")
 
     integer("env.num_envs", 1)
-    if cfg.get("job") in ("pretrain", "finetune"):  # the jobs that train
+    if cfg.job in ("pretrain", "finetune"):  # the jobs that train
         integer("runner.max_iterations", 1)
     integer("seed", 0, 2**32 - 1)  # numpy's seed range
     if value("torch_threads") is not None:
@@ -138,12 +138,12 @@ def with_xi(cfg: DictConfig, xi) -> DictConfig:
 def configure_torch(cfg: DictConfig) -> None:
     """cfg.torch_threads (null: torch's default).  On a CPU shared with other processes, 1 thread avoids OpenMP
     spin-waiting: measured 2.6 ms vs 33 ms for one 768x660x32 linear forward+backward on 2 loaded cores."""
-    n = cfg.get("torch_threads")
+    n = cfg.torch_threads
     if n:
         torch.set_num_threads(int(n))
     # cfg.cuda_tf32: TF32 tensor cores for fp32 matmuls/convolutions on CUDA (10-bit mantissa products, fp32
     # accumulation), as Isaac Lab's rsl-rl scripts set it; the CPU backend is left alone.
-    tf32 = bool(cfg.get("cuda_tf32", False))
+    tf32 = bool(cfg.cuda_tf32)
     torch.backends.cuda.matmul.allow_tf32 = tf32
     torch.backends.cudnn.allow_tf32 = tf32
 

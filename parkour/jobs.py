@@ -110,7 +110,7 @@ def write_run_files(run_dir: Path, cfg: DictConfig, env, overrides: list[str] | 
         (run_dir / "overrides.json").write_text(json.dumps(list(overrides)))
     xi = env_xi(env)
     (run_dir / "xi.json").write_text(json.dumps({
-        "mode": "fixed" if cfg.morphology.get("xi") is not None else cfg.dr.mode,
+        "mode": "fixed" if cfg.morphology.xi is not None else cfg.dr.mode,
         "bounds": list(cfg.morphology.bounds),
         "xi": None if xi is None else np.round(xi, 6).tolist(),
     }))
@@ -135,7 +135,7 @@ def train(cfg: DictConfig, run_dir: Path, init_checkpoint: str | None = None, ov
     iteration count), or, with cfg.resume, continued from run_dir's last checkpoint (everything restored)."""
     t0 = time.perf_counter()
     run_dir = Path(run_dir)
-    resume = bool(cfg.get("resume", False))
+    resume = bool(cfg.resume)
     main = is_main_process()  # torchrun: only global rank 0 writes the run dir (parkour/distributed.py)
     if main:
         claim_run_dir(run_dir, resume)

@@ -42,7 +42,7 @@ def robots(cfg) -> np.ndarray:
     """(k, 4) the ξ of the robots to play, checked against the morphology bounds."""
     from envs.morphology import validate_xi_batch
 
-    xi = cfg.play.xi if cfg.play.xi is not None else cfg.morphology.get("xi")
+    xi = cfg.play.xi if cfg.play.xi is not None else cfg.morphology.xi
     if xi is None:
         xi = [1.0, 1.0, 1.0, 1.0]
     xi = np.asarray(OmegaConf.to_container(xi) if OmegaConf.is_config(xi) else xi, dtype=np.float64)

@@ -143,7 +143,7 @@ class ScalarsJsonlWriter(LogWriter):
 
 def build_runner(env, cfg: DictConfig, log_dir: Path | None) -> ParkourRunner:
     train_cfg = build_train_cfg(cfg.algo, cfg.runner, run_name=f"{cfg.job}:{cfg.algo.name}:{cfg.task.name}")
-    if train_cfg.get("logger", "tensorboard") == "tensorboard" and importlib.util.find_spec("tensorboard") is None:
+    if train_cfg["logger"] == "tensorboard" and importlib.util.find_spec("tensorboard") is None:
         print("[train] tensorboard is not installed: scalars go to <run dir>/scalars.jsonl", flush=True)
         train_cfg["logger"] = {"class_name": "parkour.runner:ScalarsJsonlWriter"}
     meta = {
@@ -153,7 +153,7 @@ def build_runner(env, cfg: DictConfig, log_dir: Path | None) -> ParkourRunner:
         "algo_class": cfg.algo.class_name,
         "task": cfg.task.name,
         "dr": cfg.dr.mode,
-        "xi": None if cfg.morphology.get("xi") is None else [float(v) for v in cfg.morphology.xi],
+        "xi": None if cfg.morphology.xi is None else [float(v) for v in cfg.morphology.xi],
     }
     try:
         return ParkourRunner(env, train_cfg, None if log_dir is None else str(log_dir), cfg.device, meta, cfg.job)
@@ -174,10 +174,10 @@ def export_policy(runner: ParkourRunner, run_dir: Path, export_cfg) -> dict:
     """TorchScript and ONNX copies of the final actor (normalizer included) under run_dir/exported/."""
     out = {}
     folder = run_dir / "exported"
-    if export_cfg.get("jit", True):
+    if export_cfg.jit:
         runner.export_policy_to_jit(str(folder), "policy.pt")
         out["jit"] = str(folder / "policy.pt")
-    if export_cfg.get("onnx", True):
+    if export_cfg.onnx:
         try:
             runner.export_policy_to_onnx(str(folder), "policy.onnx")
             out["onnx"] = str(folder / "policy.onnx")

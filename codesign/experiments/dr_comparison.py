@@ -90,15 +90,15 @@ def run(checkpoints: list[tuple[str, str]], num_morphologies: int, overrides: li
     from parkour import api
 
     out_dir = Path(out_dir)
-    job = settings.get("job", "evaluate")
-    ov = list(settings.get("overrides") or []) + list(overrides)
+    job = settings["job"]
+    ov = list(settings["overrides"] or []) + list(overrides)
     cfgs = {lab: C.config_for(job, ov, ck) for lab, ck in checkpoints}
     base = cfgs[checkpoints[0][0]]
     bounds = [float(v) for v in base.morphology.bounds]
     xis = C.sample_xi(num_morphologies, bounds, xi_seed)
     meta = {"overrides": ov, "bounds": bounds, "num_envs": int(base.env.num_envs), "task": str(base.task.name),
             "num_morphologies": int(num_morphologies), "xi_seed": int(xi_seed),
-            "alpha": float(settings.get("alpha", 0.05)), "checkpoints": dict(checkpoints), "xi": xis.tolist()}
+            "alpha": float(settings["alpha"]), "checkpoints": dict(checkpoints), "xi": xis.tolist()}
     out_dir.mkdir(parents=True, exist_ok=True)
     _check_meta(out_dir, meta)
     evals_path = out_dir / "evals.jsonl"

@@ -50,8 +50,8 @@ def evaluate_task(checkpoint: str, xis: np.ndarray, task: str, kind: str, overri
     from envs.morphology import validate_xi_batch
     from codesign.offline import policy as policies
 
-    job = settings.get("job", "evaluate")
-    ov = list(settings.get("overrides") or []) + list(overrides) + [f"task={task}", f"env.num_envs={attempts}"]
+    job = settings["job"]
+    ov = list(settings["overrides"] or []) + list(overrides) + [f"task={task}", f"env.num_envs={attempts}"]
     cfg = C.config_for(job, ov, checkpoint)
     xis = validate_xi_batch(xis, tuple(cfg.morphology.bounds))  # before the (slow) env build
     env = C.build_env(cfg, xis[0])

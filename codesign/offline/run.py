@@ -47,7 +47,7 @@ def typical_morphologies(grid, limits) -> np.ndarray:
 def _morphologies(oc, bounds) -> np.ndarray:
     from envs.morphology import validate_xi_batch
 
-    if oc.get("morphologies"):
+    if oc.morphologies:
         xis = np.asarray(oc.morphologies, dtype=float)
     else:
         xis = typical_morphologies(oc.grid, bounds)
@@ -145,7 +145,7 @@ def main_job(cfg: DictConfig, log=print) -> Path:
     generalist = check_method_checkpoint(given_checkpoint(cfg, "online_pcodp"), "online_pcodp")
     xis = _morphologies(oc, tuple(cfg.morphology.bounds))
     out_dir = Path(str(cfg.get("out_dir") or f"runs/offline/{cfg.task.name}-{oc.method}")).expanduser().resolve()
-    claim(out_dir, _meta(cfg, generalist, xis), bool(cfg.get("resume", True)))
+    claim(out_dir, _meta(cfg, generalist, xis), bool(cfg.resume))
     OmegaConf.save(cfg, out_dir / "config.yaml")
     log(f"[offline] {oc.method}: {len(xis)} morphologies, task={cfg.task.name} -> {out_dir}")
     shards = gather(cfg, out_dir, generalist, xis, log)
