@@ -20,7 +20,7 @@ class EpisodeBook:
     def _episode_values(self, terminated):
         """Statistics of the current episode of every env (N,) (read where it ends)."""
         lv, col = self.terrain_levels, self.terrain_cols
-        passed = self.max_x[:, None] > self.tile_obs_end[lv, col]              # (N, K) past the far edge
+        passed = self.max_x[:, None] - self.clear_behind > self.tile_obs_end[lv, col]  # (N, K) hind hips past it
         best = (self.tile_value[lv, col] * passed).max(dim=-1).values
         ttype = self.tile_type[lv, col]
         return {

@@ -147,6 +147,10 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
         self.tile_spawn = torch.as_tensor(ter.spawn_xy, **f32)                # (R, C, 2)
         self.tile_value = torch.as_tensor(ter.obstacle_value, **f32)          # (R, C, K)
         self.tile_obs_end = torch.as_tensor(ter.obstacle_x[..., 1], **f32)    # (R, C, K) far edge x
+        # an obstacle is cleared once the hind hips are past its far edge, not the trunk centre: a robot that
+        # straddles a hurdle or hangs over a gap's far edge with its hind legs has not cleared it
+        tpl = morph.template()
+        self.clear_behind = float(max(-tpl.hip_pos[leg][0] for leg in morph.LEGS))
         self.tile_type = torch.as_tensor(ter.tile_type, device=self.device)
         self.num_goals = ter.num_goals
         self.curriculum = bool(ec.curriculum.enabled)
@@ -355,9 +359,10 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
     def curriculum_state(self) -> dict:
         """What a resumed training run needs to continue the terrain curriculum where it stopped (every robot's
         level and column, on CPU) and the policy-step counter that times the pushes; ParkourRunner saves it in
-        every checkpoint. The rest of the env is rebuilt identically from the config and seed."""
+        every checkpoint. The rest of the env is rebuilt identically from the config and seed. ``tile_type`` (the
+        terrain's (levels, columns) type ids) tells a reader which obstacle type each robot trained on."""
         return {"terrain_levels": self.terrain_levels.cpu().clone(), "terrain_cols": self.terrain_cols.cpu().clone(),
-                "common_step_counter": int(self.common_step_counter)}
+                "common_step_counter": int(self.common_step_counter), "tile_type": self.tile_type.cpu().clone()}
 
     # dynamics that dr.physical.resample_on_reset redraws at resets
     SNAPSHOT_DYNAMICS = ("friction", "added_mass", "com_offset", "motor_strength")

@@ -40,6 +40,10 @@ def place(tile_type: np.ndarray, n: int, mode: str, level: int, types, saved: di
         lv, col = np.asarray(saved["terrain_levels"]), np.asarray(saved["terrain_cols"])
         if lv.max() >= R or col.max() >= C:
             raise jobs.JobError("diagnose.tiles=training: the checkpoint's terrain is larger than this task's")
+        trained = saved.get("tile_type")
+        if trained is not None and not np.array_equal(np.asarray(trained), tile_type):
+            raise jobs.JobError("diagnose.tiles=training: the checkpoint trained on another terrain (its tile types "
+                                "per level and column differ): pass the task overrides it was trained with")
         keep = np.isin(tile_type[lv, col], [T.TYPE_ID[t] for t in names])
         pick = np.random.default_rng(seed).choice(np.flatnonzero(keep), size=n, replace=keep.sum() < n)
         return lv[pick], col[pick]
@@ -56,13 +60,15 @@ def place(tile_type: np.ndarray, n: int, mode: str, level: int, types, saved: di
 
 
 def training_curriculum(ckpt: dict, tile_type: np.ndarray) -> dict:
-    """Per tile type: the checkpoint's saved robots, their mean level and the count per level."""
+    """Per tile type: the checkpoint's saved robots, their mean level and the count per level. The types are those
+    of the terrain the robots trained on (saved with them), else of this task's terrain (``tile_type``)."""
     from envs import terrain as T
 
     st = ckpt.get("env_state") or {}
     if "terrain_levels" not in st:
         return {}
     lv, col = np.asarray(st["terrain_levels"]), np.asarray(st["terrain_cols"])
+    tile_type = np.asarray(st["tile_type"]) if st.get("tile_type") is not None else tile_type
     if lv.max() >= tile_type.shape[0] or col.max() >= tile_type.shape[1]:
         return {}
     kind = tile_type[lv, col]

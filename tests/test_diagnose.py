@@ -45,6 +45,22 @@ def test_training_samples_the_saved_robots_tiles():
         D.place(TILES, 4, "training", 0, None, None, 0)
 
 
+
+def test_the_training_curriculum_is_read_with_the_terrain_it_was_trained_on():
+    """A checkpoint trained on platforms only (its saved tile types) is reported as platform robots, not as the
+    types this task's terrain has at the same levels and columns; its tiles cannot be replayed on another terrain."""
+    trained = np.full_like(TILES, T.TYPE_ID["platform"])
+    saved = {"terrain_levels": np.array([0, 1, 2, 3]), "terrain_cols": np.array([0, 1, 2, 3]), "tile_type": trained}
+    report = D.training_curriculum({"env_state": saved}, TILES)
+    assert list(report) == ["platform"] and report["platform"]["robots"] == 4
+    assert set(D.training_curriculum({"env_state": {k: saved[k] for k in ("terrain_levels", "terrain_cols")}},
+                                     TILES)) == {"gap", "platform", "hurdle", "step"}
+    with pytest.raises(JobError, match="another terrain"):
+        D.place(TILES, 4, "training", 0, None, saved, 0)
+    lv, col = D.place(trained, 4, "training", 0, None, saved, 0)          # on its own terrain it replays them
+    assert len(lv) == 4 and set(zip(lv.tolist(), col.tolist())) <= {(0, 0), (1, 1), (2, 2), (3, 3)}
+
+
 def _run(*args):
     return subprocess.run([sys.executable, "-m", "parkour.diagnose", *map(str, args)], capture_output=True, text=True,
                           cwd=ROOT, timeout=600)

@@ -188,6 +188,22 @@ def test_last_waypoint_is_a_time_out_and_promotes(env):
     assert st["obstacles_cleared"][1] == env.terrain.obstacle_value.shape[2]
 
 
+def test_an_obstacle_is_cleared_once_the_hind_hips_are_past_its_far_edge(env):
+    """A robot whose trunk centre is over a hurdle's far edge still straddles it: not cleared until its hind hips
+    (the template's rear hip offset behind the centre) are past the edge."""
+    lv, col = env.terrain_levels[0], env.terrain_cols[0]
+    edge = float(env.tile_obs_end[lv, col, 0])
+    saved = env.max_x.clone()
+    try:
+        cleared = []
+        for x in (edge + 0.5 * env.clear_behind, edge + env.clear_behind + 0.01):
+            env.max_x[0] = x
+            cleared.append(float(env._episode_values(torch.zeros(N, dtype=torch.bool))["obstacles_cleared"][0]))
+    finally:
+        env.max_x.copy_(saved)
+    assert env.clear_behind > 0.1 and cleared == [0.0, 1.0]
+
+
 def test_tile_assignment():
     cur = compose().env.curriculum
     lv, col = assign_tiles(4, 3, 2, OmegaConf.merge(cur, {"enabled": False}), None, "cpu")
