@@ -3,8 +3,8 @@
 Prints (and writes to diagnose.json) two tables: the curriculum the policy's training left, from the robots saved
 in the checkpoint (their level per tile type: a type stuck at level 0 is a type the policy never learnt), and an
 evaluation of one deterministic episode per robot on fixed tiles: obstacles cleared, the success rate per attempted
-obstacle, how the episodes ended (fell, parked in front of an obstacle, other time-outs) and the reward terms per
-second. Runs on the CPU; bad input is one line and exit 2, as for the other jobs.
+obstacle, how the episodes ended (fell, parked in front of an obstacle, other time-outs), how high the swing feet
+rise (FootLift) and the reward terms per second. Runs on the CPU; bad input is one line and exit 2, as for the other jobs.
 """
 
 from __future__ import annotations
@@ -80,6 +80,39 @@ def training_curriculum(ckpt: dict, tile_type: np.ndarray) -> dict:
     return out
 
 
+class FootLift:
+    """A policy wrapper that records, every step of each robot's first episode, how high its feet are above the
+    terrain under them (pits, where the terrain is more than ``pit`` below the robot's start, left out). ``lift``:
+    per tile type the 95th minus the 5th percentile of those heights [m], i.e. how far the swing feet rise above
+    where they stand. A gait whose feet rise less than the first obstacle is high walks into its face."""
+
+    def __init__(self, env, policy, pit: float = 0.05):
+        self.env, self.policy, self.pit = env, policy, pit
+        self.ended = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
+        self.last_len = env.episode_length_buf.clone()
+        self.ground = env.sampler.heights(env.sim.base_pos[:, None, :2])[:, 0]
+        self.heights, self.valid = [], []
+
+    def __call__(self, obs):
+        e = self.env
+        self.ended |= e.episode_length_buf < self.last_len       # a reset since the last step: that episode is over
+        self.last_len = e.episode_length_buf.clone()
+        feet = e.sim.foot_pos
+        under = e.sampler.heights(feet[..., :2])
+        self.heights.append((feet[..., 2] - under).cpu())
+        self.valid.append(((under > self.ground[:, None] - self.pit) & ~self.ended[:, None]).cpu())
+        return self.policy(obs)
+
+    def lift(self, kind: np.ndarray) -> dict:
+        """{tile type id: lift [m]} for the robots on each type (kind: (N,) their tile type ids)."""
+        h, ok = torch.stack(self.heights).numpy(), torch.stack(self.valid).numpy()    # (T, N, 4)
+        out = {}
+        for t in sorted(set(kind.tolist())):
+            v = h[:, kind == t][ok[:, kind == t]]
+            out[t] = float(np.percentile(v, 95) - np.percentile(v, 5)) if v.size else float("nan")
+        return out
+
+
 def report(doc: dict) -> str:
     lines = [f"checkpoint {doc['checkpoint']}: iteration {doc['iteration']}, algo {doc['algo']}, "
              f"actor observes {doc['actor_obs']}"]
@@ -91,11 +124,11 @@ def report(doc: dict) -> str:
     lines.append(f"evaluation: {ev['num_envs']} robots, ξ={ev['xi']}, tiles={doc['tiles']}, one episode each "
                  f"({ev['steps']} steps): mean return {ev['mean_return']:.3f}")
     lines.append(f"  {'type':<9}{'robots':>7}{'level':>7}{'cleared':>9}{'success':>9}{'fell':>7}{'parked':>8}"
-                 f"{'t-out':>7}{'return':>8}")
+                 f"{'t-out':>7}{'return':>8}{'foot lift':>11}")
     for t, r in ev["per_type"].items():
         lines.append(f"  {t:<9}{r['episodes']:>7}{r['mean_level']:>7.2f}{r['obstacles_cleared']:>9.2f}"
                      f"{r['success_per_attempt']:>9.0%}{r['fell']:>7.0%}{r['parked']:>8.0%}{r['timed_out']:>7.0%}"
-                     f"{r['mean_return']:>8.2f}")
+                     f"{r['mean_return']:>8.2f}{r.get('foot_lift', float('nan')):>9.3f} m")
     terms = {}
     for r in ev["per_type"].values():
         for k, v in r["reward_per_s"].items():
@@ -121,9 +154,19 @@ def diagnose(cfg, checkpoint: str) -> dict:
                     int(cfg.seed))
     env.load_curriculum_state({"terrain_levels": torch.as_tensor(lv), "terrain_cols": torch.as_tensor(col)})
     # the checkpoint read above is the policy (api.evaluate would read it again)
-    ev = api.evaluate(cfg, xi, checkpoint, env=env,
-                      make_policy=lambda e: jobs.inference_policy(e, cfg, ckpt, checkpoint))
+    probe = {}
+
+    def make_policy(e):
+        probe["feet"] = FootLift(e, jobs.inference_policy(e, cfg, ckpt, checkpoint))
+        return probe["feet"]
+
+    ev = api.evaluate(cfg, xi, checkpoint, env=env, make_policy=make_policy)
     ev.pop("returns", None)
+    from envs import terrain as T
+
+    for t, lift in probe["feet"].lift(tile_type[lv, col]).items():
+        if T.TILE_TYPES[t] in ev["per_type"]:
+            ev["per_type"][T.TILE_TYPES[t]]["foot_lift"] = lift
     info = ckpt.get("infos") or {}
     doc = {"checkpoint": str(checkpoint), "iteration": ckpt.get("iter"), "algo": info.get("algo"),
            "actor_obs": (info.get("obs_groups") or {}).get("actor", ["policy"]), "tiles": mode,

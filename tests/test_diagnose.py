@@ -61,6 +61,32 @@ def test_the_training_curriculum_is_read_with_the_terrain_it_was_trained_on():
     assert len(lv) == 4 and set(zip(lv.tolist(), col.tolist())) <= {(0, 0), (1, 1), (2, 2), (3, 3)}
 
 
+
+def test_foot_lift_is_how_far_the_feet_rise_in_the_first_episode_over_ground_not_pits():
+    """Robot 0 swings its feet 2 -> 10 cm over flat ground, robot 1 shuffles 2 -> 4 cm and then, in a second episode
+    (its step counter went back), flies up: lifts 0.08 and 0.02 m. Heights over a pit do not count."""
+    import torch
+    from types import SimpleNamespace
+
+    n, T_ = 2, 200
+    pit = torch.zeros(T_, dtype=torch.bool)
+    pit[50:60] = True                                              # robot 0 is over a pit at these steps
+    env = SimpleNamespace(num_envs=n, device="cpu", episode_length_buf=torch.zeros(n, dtype=torch.long),
+                          sim=SimpleNamespace(base_pos=torch.tensor([[0.0, 0.0, 0.3], [0.0, 1.0, 0.3]]),
+                                              foot_pos=torch.zeros(n, 4, 3)))
+    env.sampler = SimpleNamespace(heights=lambda xy: torch.where(xy[..., 0] > 0.5, -1.0, 0.0))
+    probe = D.FootLift(env, lambda obs: None)
+    for k in range(T_):
+        phase = 0.5 - 0.5 * np.cos(2 * np.pi * k / 20)
+        env.sim.foot_pos[0, :, 2] = 0.02 + 0.08 * phase + (0.7 if pit[k] else 0.0)
+        env.sim.foot_pos[0, :, 0] = 1.0 if pit[k] else 0.0
+        env.sim.foot_pos[1, :, 2] = (0.02 + 0.02 * phase) if k < 150 else 0.5
+        env.episode_length_buf = torch.tensor([k, k if k < 150 else k - 150])
+        probe(None)
+    lift = probe.lift(np.array([0, 1]))
+    assert lift[0] == pytest.approx(0.08, abs=0.005) and lift[1] == pytest.approx(0.02, abs=0.002)
+
+
 def _run(*args):
     return subprocess.run([sys.executable, "-m", "parkour.diagnose", *map(str, args)], capture_output=True, text=True,
                           cwd=ROOT, timeout=600)
@@ -82,6 +108,7 @@ def test_diagnose_reports_every_tile_type_of_the_shipped_generalist(tmp_path):
     doc = json.loads((tmp_path / "diagnose.json").read_text())
     per = doc["evaluation"]["per_type"]
     assert sorted(per) == sorted(T.TILE_TYPES) and all(v["episodes"] == 1 for v in per.values())
+    assert all(0.0 <= v["foot_lift"] < 0.5 for v in per.values()) and "foot lift" in r.stdout
     # the checkpoint's own curriculum: 6144 robots, none of its platform robots above level 0
     cur = doc["training_curriculum"]
     assert sum(v["robots"] for v in cur.values()) == 6144
