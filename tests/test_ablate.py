@@ -28,7 +28,7 @@ def test_two_recipes_side_by_side_the_loser_stopped(tmp_path):
     common = "experiment=smoke env.num_envs=4 runner.max_iterations=100000 torch_threads=1"
     r = subprocess.run([sys.executable, "-m", "parkour.ablate", "--out", str(tmp_path / "ab"), "--common", common,
                         "--variant", "ep", "", "--variant", "paper", "env/rewards=paper",
-                        "--select-at-iteration", "3", "--stop-all-after-s", "40"], cwd=ROOT, capture_output=True,
+                        "--select-at-iteration", "3", "--stop-all-after-s", "30"], cwd=ROOT, capture_output=True,
                        text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:] + r.stdout[-2000:]
     sel = json.loads((tmp_path / "ab" / "selection.json").read_text())
