@@ -151,7 +151,7 @@ def run_heatmap(cfg: DictConfig, fitness: Callable | None = None, log: Callable[
     label = "finetuned" if finetune else "generalist" if method == "online_pcodp" else method
     meta = {"task": task_name(cfg), "bounds": space.bounds, "method": label,
             "xi_names": list(space.names), "grid": len(values), "checkpoint": checkpoint}
-    out_dir = Path(str(cfg.get("out_dir") or f"runs/heatmap/{meta['task']}-{meta['method']}")).expanduser().resolve()
+    out_dir = Path(str(cfg.out_dir or f"runs/heatmap/{meta['task']}-{meta['method']}")).expanduser().resolve()
     if fitness is None:
         fcfg = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
         with open_dict(fcfg):  # evaluate_candidate reads its per-half overrides from codesign.{finetune,evaluate}

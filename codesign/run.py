@@ -75,7 +75,7 @@ def prepare(cfg: DictConfig, real_candidates: bool = True):
 
 
 def _save_config(cfg: DictConfig, run_dir: Path) -> None:
-    """config.yaml for the first session, config.resume-K.yaml for later ones: earlier snapshots are never replaced."""
+    """config.yaml for the first invocation, config.resume-K.yaml for each resume: earlier ones are never replaced."""
     path = run_dir / "config.yaml"
     k = 1
     while path.exists():
@@ -117,7 +117,7 @@ def run_codesign(cfg: DictConfig, fitness: Callable | None = None, log: Callable
 
 
 def resume_config(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, list[str]]:
-    """In a run dir made by an earlier session, recompose with that session's command line first and this one's
+    """In a run dir made by an earlier invocation, recompose with its command line first and this one's
     after it: ``python -m codesign.run run_dir=D`` then continues D as it was started (same task, checkpoint, ...)."""
     saved_path = Path(str(cfg.run_dir)).expanduser() / OVERRIDES_NAME
     if not cfg.resume or not saved_path.is_file():

@@ -176,7 +176,7 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
         self.hip_idx = torch.tensor(HIP_IDX, device=self.device)
         self.action_scale = float(ec.action_scale)
         self.clip_actions = float(ec.clip_actions)
-        v = tk.get("v_cmd") or ec.commands.v_cmd
+        v = tk.v_cmd or ec.commands.v_cmd   # a task may fix its command range
         self._v_range = (float(v[0]), float(v[1]))
         self._yaw_range = float(ec.spawn.yaw_range)
 

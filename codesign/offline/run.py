@@ -144,7 +144,7 @@ def main_job(cfg: DictConfig, log=print) -> Path:
     learner_config(cfg)
     generalist = check_method_checkpoint(given_checkpoint(cfg, "online_pcodp"), "online_pcodp")
     xis = _morphologies(oc, tuple(cfg.morphology.bounds))
-    out_dir = Path(str(cfg.get("out_dir") or f"runs/offline/{cfg.task.name}-{oc.method}")).expanduser().resolve()
+    out_dir = Path(str(cfg.out_dir or f"runs/offline/{cfg.task.name}-{oc.method}")).expanduser().resolve()
     claim(out_dir, _meta(cfg, generalist, xis), bool(cfg.resume))
     OmegaConf.save(cfg, out_dir / "config.yaml")
     log(f"[offline] {oc.method}: {len(xis)} morphologies, task={cfg.task.name} -> {out_dir}")
