@@ -4,7 +4,8 @@ Prints (and writes to diagnose.json) two tables: the curriculum the policy's tra
 in the checkpoint (their level per tile type: a type stuck at level 0 is a type the policy never learnt), and an
 evaluation of one deterministic episode per robot on fixed tiles: obstacles cleared, the success rate per attempted
 obstacle, how the episodes ended (fell, parked in front of an obstacle, other time-outs), how high the swing feet
-rise (FootLift) and the reward terms per second. Runs on the CPU; bad input is one line and exit 2, as for the other jobs.
+rise (FootLift) and the reward terms per second. Runs on the CPU; bad input is one line and exit 2, as for the other
+jobs.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 import torch
 from omegaconf import OmegaConf
 
+from envs import terrain as T
 from parkour import api, jobs
 from parkour.fileio import atomic_write_json
 
@@ -25,8 +27,6 @@ TILE_MODES = ("spread", "training", "level")
 
 def place(tile_type: np.ndarray, n: int, mode: str, level: int, types, saved: dict | None, seed: int):
     """(levels, cols) of n robots on a terrain of tile types (R, C) per ``mode`` (conf/diagnose.yaml)."""
-    from envs import terrain as T
-
     R, C = tile_type.shape
     names = [T.TILE_TYPES[t] for t in sorted(set(tile_type[0].tolist()))]
     if types:
@@ -62,8 +62,6 @@ def place(tile_type: np.ndarray, n: int, mode: str, level: int, types, saved: di
 def training_curriculum(ckpt: dict, tile_type: np.ndarray) -> dict:
     """Per tile type: the checkpoint's saved robots, their mean level and the count per level. The types are those
     of the terrain the robots trained on (saved with them), else of this task's terrain (``tile_type``)."""
-    from envs import terrain as T
-
     st = ckpt.get("env_state") or {}
     if "terrain_levels" not in st:
         return {}
@@ -162,8 +160,6 @@ def diagnose(cfg, checkpoint: str) -> dict:
 
     ev = api.evaluate(cfg, xi, checkpoint, env=env, make_policy=make_policy)
     ev.pop("returns", None)
-    from envs import terrain as T
-
     for t, lift in probe["feet"].lift(tile_type[lv, col]).items():
         if T.TILE_TYPES[t] in ev["per_type"]:
             ev["per_type"][T.TILE_TYPES[t]]["foot_lift"] = lift
