@@ -293,7 +293,7 @@ def build_dispatch(cfg, inner: Callable) -> SubmititDispatch | None:
         return None
     from omegaconf import OmegaConf
 
-    d = OmegaConf.to_container(cd.dispatcher, resolve=True) if OmegaConf.is_config(cd.dispatcher) else dict(cd.dispatcher)
+    d = OmegaConf.to_container(cd.dispatcher, resolve=True)
     gpj = int((d["gpus_per_job"] if mode != "slurm" else d["slurm"]["gpus_per_job"]) or 0)
     check_device(cfg, mode, gpj)
     timeout_min = d["timeout_min"]

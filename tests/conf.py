@@ -15,3 +15,9 @@ def group(path: str, overrides=()) -> DictConfig:
     cfg = compose(path, [f"{prefix}/{o}" if prefix else o for o in overrides])
     OmegaConf.set_struct(cfg, False)
     return cfg
+
+
+def fast_bo(num_restarts: int, raw_samples: int, mc_samples: int) -> dict:
+    """conf/codesign/default.yaml's GP settings with fewer restarts and samples (fast BO tests)."""
+    return {**OmegaConf.to_container(group("codesign/default").bo), "num_restarts": num_restarts,
+            "raw_samples": raw_samples, "mc_samples": mc_samples}

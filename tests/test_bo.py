@@ -8,17 +8,14 @@ import time
 
 import numpy as np
 import pytest
-from omegaconf import OmegaConf
 
 from codesign.loop import CodesignLoop, LoopSettings
 from codesign.record import TrialRecord
 from codesign.space import CodesignError, SearchSpace
-from tests.conf import group
+from tests.conf import fast_bo
 
 OPT = np.array([0.8, 1.2, 1.1, 0.7])  # interior optimum, away from the Sobol points' typical spread
-# conf/codesign/default.yaml's GP settings with fewer restarts and samples
-FAST_BO = {**OmegaConf.to_container(group("codesign/default").bo), "num_restarts": 6, "raw_samples": 128,
-           "mc_samples": 128}
+FAST_BO = fast_bo(num_restarts=6, raw_samples=128, mc_samples=128)
 
 
 def bowl(xi):

@@ -20,14 +20,12 @@ from codesign.fitness import ParkourFitness
 from codesign.loop import CodesignLoop, LoopSettings
 from codesign.record import RECORD_NAME, TornRecordWarning, TrialRecord, read_record
 from codesign.space import CodesignError, SearchSpace
-from tests.conf import group
+from tests.conf import fast_bo
 
 REPO = Path(__file__).resolve().parents[1]
 SPACE = SearchSpace.from_bounds([0.6, 1.4])
 META = {"task": "synthetic", "bounds": SPACE.bounds, "method": "ours", "xi_names": list(SPACE.names)}
-# conf/codesign/default.yaml's GP settings with fewer restarts and samples
-FAST_BO = {**OmegaConf.to_container(group("codesign/default").bo), "num_restarts": 4, "raw_samples": 64,
-           "mc_samples": 64}
+FAST_BO = fast_bo(num_restarts=4, raw_samples=64, mc_samples=64)
 N_TRIALS = 7
 
 
