@@ -31,26 +31,28 @@ def _hidden_dims(state_dict: dict) -> list[int]:
     return [w for _, w in ws[:-1]]
 
 
-def layout_overrides(path) -> list[str] | None:
-    """The overrides that give the demo a checkpoint's algorithm and network layout (the demo's smoke config has
-    small networks); None if the file is not a usable checkpoint."""
+def layout_overrides(path, learner_class: str | None = None) -> list[str] | None:
+    """The overrides that give the demo a checkpoint's network layout (the demo's smoke config has small networks)
+    and, where its learner class is not ``learner_class`` (the demo's), its algorithm; None if the file is not a
+    usable checkpoint."""
     try:
         import torch
 
         ck = torch.load(path, map_location="cpu", weights_only=False)
         actor, critic = _hidden_dims(ck["actor_state_dict"]), _hidden_dims(ck["critic_state_dict"])
-        algo = (ck.get("infos") or {}).get("algo") or "dreg"
+        info = ck.get("infos") or {}
     except Exception as e:  # not usable: say so
         print(f"[demo] ignoring {path}: {type(e).__name__}: {e}")
         return None
-    return [f"algo={algo}", f"algo.actor.hidden_dims={actor}", f"algo.critic.hidden_dims={critic}"]
+    own = [] if info.get("algo") is None or info.get("algo_class") == learner_class else [f"algo={info['algo']}"]
+    return [*own, f"algo.actor.hidden_dims={actor}", f"algo.critic.hidden_dims={critic}"]
 
 
-def shipped_checkpoint() -> tuple[str, list[str]] | None:
+def shipped_checkpoint(learner_class: str | None = None) -> tuple[str, list[str]] | None:
     """Newest checkpoints/**/*.pt and its layout overrides."""
     ckpts = sorted((REPO_ROOT / "checkpoints").rglob("*.pt"), key=lambda p: p.stat().st_mtime)
     for path in reversed(ckpts):
-        if (extra := layout_overrides(path)) is not None:
+        if (extra := layout_overrides(path, learner_class)) is not None:
             return str(path), extra
     return None
 
@@ -67,9 +69,9 @@ def main(argv: list[str] | None = None) -> int:
         user = [o.split("=", 1)[1] for o in overrides if o.startswith("checkpoint=")]
         if user and user[-1] not in ("", "null"):
             ckpt = user[-1]
-            extra = (layout_overrides(ckpt) or []) if Path(ckpt).is_file() else []
+            extra = (layout_overrides(ckpt, base.algo.class_name) or []) if Path(ckpt).is_file() else []
             print(f"[demo] using checkpoint={ckpt}")
-        elif (shipped := shipped_checkpoint()) is not None:
+        elif (shipped := shipped_checkpoint(base.algo.class_name)) is not None:
             ckpt, extra = shipped
             print(f"[demo] using the shipped checkpoint {ckpt}")
         else:

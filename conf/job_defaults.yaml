@@ -8,7 +8,12 @@ defaults:
   - env: default
   - task: parkour
   - dr: spatial               # physical DR per robot; a fixed morphology.xi overrides the ξ sampling
-  - algo: dreg                # a job that loads a checkpoint must match its algorithm
+  # normal: PPO with gamma_reg = gamma = 0.99, i.e. NO discount regularization. From scratch on one H200 it reached
+  # gap / platform / hurdle / step curriculum levels 3.5 / 6.2 / 8.8 / 8.6 at iteration 950 against 1.5 / 3.9 / 7.9 /
+  # 6.6 with the paper's D-Reg at gamma_reg = 0.97 (docs/recipe_checks.md). algo=dreg is the paper's D-Reg
+  # (gamma_reg < gamma); algo=areg|ppg the other baselines. A job that loads a checkpoint needs its learner class
+  # (normal and dreg share one: a D-Reg checkpoint fine-tunes under normal and back).
+  - algo: normal
   - runner: default
   - _self_
 

@@ -49,12 +49,21 @@ def read_checkpoint(path) -> dict:
     return ckpt
 
 
+def _learner_mismatch(info: dict, path, name: str, class_name: str | None) -> None:
+    """Refuse a checkpoint of another learner: its algo name differs and so does its learner class (normal and dreg
+    are one class, GammaRegPPO, that differs only in gamma_reg, so their checkpoints load into each other)."""
+    algo = info.get("algo")
+    if algo in (None, name):
+        return
+    theirs = info.get("algo_class")
+    if theirs is not None and class_name is not None and theirs == class_name:
+        return
+    raise JobError(f"checkpoint {path} was trained with algo={algo}, this job uses algo={name} (pass algo={algo})")
+
+
 def precheck_algo(ckpt: dict, path, cfg: DictConfig) -> None:
-    """The cheap part of check_compatible, before the (slow) env is built: same algorithm."""
-    algo = (ckpt.get("infos") or {}).get("algo")
-    if algo not in (None, cfg.algo.name):
-        raise JobError(f"checkpoint {path} was trained with algo={algo}, this job uses algo={cfg.algo.name} "
-                       f"(pass algo={algo})")
+    """The cheap part of check_compatible, before the (slow) env is built: the same learner."""
+    _learner_mismatch(ckpt.get("infos") or {}, path, str(cfg.algo.name), cfg.algo.get("class_name"))
 
 
 def hidden_dims(state: dict) -> list[int] | None:
@@ -87,11 +96,7 @@ def check_compatible(ckpt: dict, path, runner: "ParkourRunner", need_critic: boo
     """Raise JobError unless the checkpoint's networks fit this job's runner (same algo, obs sizes, layout)."""
     info = ckpt.get("infos") or {}
     meta = runner.meta
-    if info.get("algo") not in (None, meta["algo"]):
-        raise JobError(
-            f"checkpoint {path} was trained with algo={info['algo']}, this job uses algo={meta['algo']} "
-            f"(pass algo={info['algo']})"
-        )
+    _learner_mismatch(info, path, meta["algo"], meta.get("algo_class"))
     for group, dim in (info.get("obs_dims") or {}).items():
         if group in meta["obs_dims"] and meta["obs_dims"][group] != dim:
             raise JobError(

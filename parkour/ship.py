@@ -88,10 +88,17 @@ def curve_from_csv(path: Path, tag: str) -> tuple[np.ndarray, np.ndarray]:
     return np.array([p[0] for p in pts], dtype=np.int64), np.array([p[1] for p in pts], dtype=np.float64)
 
 
+def discounts(algo: dict) -> str:
+    """The card's discount row: γ and γ_reg, and plainly whether that is the paper's discount regularization."""
+    g, g_reg = algo["gamma"], algo.get("gamma_reg", algo["gamma"])
+    what = "γ_reg < γ: discount regularization (D-Reg)" if g_reg < g else "γ_reg = γ: no discount regularization"
+    return f"γ = {g}, γ_reg = {g_reg} ({what})"
+
+
 def card(cfg: dict, it: int, stats: dict, device_name: str, sections: list[str], src: Path) -> str:
     a, r, e = cfg["algo"], cfg["runner"], cfg["env"]
     rows = [("job", f"{cfg['job']} (task={cfg['task']['name']}, dr={cfg['dr']['mode']}, algo={a['name']})"),
-            ("discounts", f"γ = {a['gamma']}, γ_reg = {a.get('gamma_reg', a['gamma'])}"),
+            ("discounts", discounts(a)),
             ("robots × steps", f"{e['num_envs']} × {r['num_steps_per_env']} per iteration"),
             ("networks", f"actor {a['actor']['hidden_dims']}, critic {a['critic']['hidden_dims']}"),
             ("ξ range", f"{cfg['morphology']['bounds']}"),

@@ -22,6 +22,9 @@ from tests.test_sim import hold
 
 
 def parkour_terrain(rows=3, cols=5, **terrain):
+    """The parkour task's terrain, with flat ground between the obstacles unless a test passes box_roughness (on in
+    env/default): the obstacles' geometry is checked against flat ground."""
+    terrain = {"box_roughness": {"enabled": False}, **terrain}
     env = OmegaConf.merge(group("env/default"),
                           {"terrain": {"num_rows": rows, "num_cols": cols, "border": 1.0, **terrain}})
     return T.generate(env.terrain, group("task/parkour").terrain)

@@ -45,15 +45,15 @@ def test_pretrain_writes_run_dir(pretrained):
     assert list(run.glob("events.out.tfevents.*")), "no tensorboard events"
     assert (run / "exported" / "policy.pt").is_file() and (run / "exported" / "policy.onnx").is_file()
     cfg = (run / "config.yaml").read_text()
-    assert "gamma_reg: 0.97" in cfg and "num_envs: 4" in cfg
+    assert "name: normal" in cfg and "gamma_reg: 0.99" in cfg and "num_envs: 4" in cfg  # no D-Reg by default
     xi = json.loads((run / "xi.json").read_text())
     assert xi["mode"] == "spatial" and np.asarray(xi["xi"]).shape == (4, 4)
     assert len(np.unique(np.round(xi["xi"], 4), axis=0)) == 4  # spatial DR: every robot its own legs
     ckpt = torch.load(run / "model_1.pt", weights_only=False)
-    assert ckpt["iter"] == 1 and ckpt["infos"]["algo"] == "dreg"
+    assert ckpt["iter"] == 1 and ckpt["infos"]["algo"] == "normal"
     assert "[pretrain] it 2/2" in out  # progress output
     rows = [json.loads(l) for l in (run / "progress.jsonl").read_text().splitlines()]
-    assert [r["it"] for r in rows] == [0, 1] and rows[0]["Algo/gamma_reg"] == 0.97
+    assert [r["it"] for r in rows] == [0, 1] and rows[0]["Algo/gamma_reg"] == 0.99
     # exported JIT policy == the checkpoint's actor (normalizer included)
     jit = torch.jit.load(str(run / "exported" / "policy.pt"))
     info = ckpt["infos"]
@@ -204,7 +204,7 @@ def test_bad_input_gives_one_line_and_leaves_run_dirs_alone(pretrained, tmp_path
     base = [*SMOKE, f"hydra.run.dir={new}"]
     assert "not found" in _fails("finetune", [*base, f"checkpoint={tmp_path / 'nope.pt'}", xi], capsys)
     assert "not readable" in _fails("finetune", [*base, f"checkpoint={run / 'config.yaml'}", xi], capsys)
-    assert "algo=dreg" in _fails("finetune", [*base, f"checkpoint={ck}", xi, "algo=ppg"], capsys)
+    assert "algo=normal" in _fails("finetune", [*base, f"checkpoint={ck}", xi, "algo=ppg"], capsys)
     assert "outside the bounds" in _fails("finetune", [*base, f"checkpoint={ck}", "morphology.xi=[1.5,1,1,1]"],
                                           capsys)
     assert "outside the bounds" in _fails("evaluate", [*base, f"checkpoint={ck}", "morphology.xi=[1,1,0.5,1]"],
@@ -245,9 +245,9 @@ def test_ship_strips_the_optimizer_and_the_shipped_policy_fine_tunes(pretrained,
     assert "optimizer_state_dict" not in model and model["iter"] == 1
     for k, v in full["actor_state_dict"].items():
         assert torch.equal(model["actor_state_dict"][k], v), k
-    assert model["infos"]["algo"] == "dreg" and model["infos"]["shipped"]["from"] == "model_1.pt"
+    assert model["infos"]["algo"] == "normal" and model["infos"]["shipped"]["from"] == "model_1.pt"
     text = (out / "MODEL_CARD.md").read_text()
-    assert "γ_reg = 0.97" in text and "4 × 8 per iteration" in text and "test CPU" in text
+    assert "γ_reg = 0.99 (γ_reg = γ: no discount regularization)" in text and "4 × 8 per iteration" in text and "test CPU" in text
     assert text.rstrip().endswith("**Jump ladder** table here")
     assert (out / "config.yaml").is_file() and (out / "scalars.csv").read_text().startswith("step,wall_time,")
     # a shipped checkpoint is a fine-tuning start point (fresh optimizer), not a resume point
@@ -302,3 +302,17 @@ def test_after_the_first_sigterm_further_ones_are_ignored():
         assert signal.getsignal(signal.SIGTERM) == signal.SIG_IGN
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+def test_a_checkpoint_loads_into_any_algo_of_its_learner_class():
+    """normal and dreg are one learner (GammaRegPPO, gamma_reg the only difference): a D-Reg generalist fine-tunes
+    under the default algo=normal and back; a PPG job refuses it, naming the algo to pass."""
+    from parkour.checkpoints import precheck_algo
+
+    dreg = {"infos": {"algo": "dreg", "algo_class": "parkour.algorithms:GammaRegPPO"}}
+    for algo in ("normal", "dreg"):
+        precheck_algo(dreg, "m.pt", api.load_config("finetune", [*SMOKE, f"algo={algo}"]))
+    with pytest.raises(errors.JobError, match="algo=dreg"):
+        precheck_algo(dreg, "m.pt", api.load_config("finetune", [*SMOKE, "algo=ppg"]))
+    with pytest.raises(errors.JobError, match="algo=dreg"):  # an old checkpoint without its class: names decide
+        precheck_algo({"infos": {"algo": "dreg"}}, "m.pt", api.load_config("finetune", SMOKE))

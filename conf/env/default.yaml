@@ -44,11 +44,11 @@ terrain:
   # boxes: obstacles exactly as drawn (a 0.83 m gap is 0.83 m wide); false: snapped to the heightfield's cells
   box_exact: true
   # boxes: the ground between obstacles as pieces of random height (the heightfield's `roughness` has no boxes);
-  # about twice the boxes per robot. EP's noise is there for foot clearance; the generalist trained without it
-  # lifts its swing feet 2.5 cm, half its first 5 cm obstacles (docs/recipe_checks.md; a 200-iteration CPU fine-tune
-  # with it: 4.0 cm, without: 2.9 cm). Off until the GPU ablation in that page decides.
+  # about twice the boxes per robot. EP's noise is there for foot clearance: a policy trained on flat ground lifts its
+  # swing feet 2.5 cm, half its first 5 cm obstacles. The recipe of the shipped generalist (docs/recipe_checks.md).
+  # Newton colours the contact graph on the CPU for it: a GPU machine needs Warp's CPU compiler (warp-clang).
   box_roughness:
-    enabled: false
+    enabled: true
     amplitude: [0.01, 0.03]     # per tile a ~ U(amplitude); each piece at U(-a, a) [m]
     piece: [0.4, 0.8]           # piece length U [m]
   # boxes + CUDA graphs: after resets, one graphed write of every world's boxes instead of an eager write per reset.
