@@ -27,6 +27,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from codesign.paths import REPO_ROOT
 from codesign.space import CodesignError
+from parkour.course import course_config, describe, reward_source
 
 METHODS = ("ours", "online_pcodp", "scratch", "offline_pcodp", "eat")
 EVALUATE_ONLY = ("online_pcodp", "offline_pcodp", "eat")  # the checkpoint is evaluated on ξ as it is
@@ -41,10 +42,18 @@ class CandidateError(RuntimeError):
             setattr(self, k, v)
 
 
-def _with(cfg: DictConfig, overrides) -> DictConfig:
-    """cfg with a codesign.finetune / codesign.evaluate override block merged in (a copy; cfg is untouched).
+def role_config(cfg: DictConfig, role: str) -> DictConfig:
+    """cfg with its codesign.<role> block ("finetune" | "evaluate") merged in (a copy; cfg is untouched).
     ``resume`` is the co-design run's own flag; a candidate's fine-tune always starts fresh in its trial dir."""
-    return OmegaConf.merge(cfg, overrides or {}, {"resume": False})  # type: ignore[return-value]
+    block = (cfg.get("codesign") or {}).get(role)
+    return OmegaConf.merge(cfg, block or {}, {"resume": False})  # type: ignore[return-value]
+
+
+def fitness_meta(cfg: DictConfig, checkpoint: str | None) -> dict:
+    """What the fitness of cfg's candidates measures (parkour.course.describe of the evaluation config) and whether
+    its reward is the one ``checkpoint`` was trained with: the record's meta and the report say so."""
+    ev = role_config(cfg, "evaluate")
+    return {**describe(ev), "reward": reward_source(ev, checkpoint)}
 
 
 def check_candidate_configs(cfg: DictConfig, method: str, check_device: bool = True) -> None:
@@ -57,9 +66,8 @@ def check_candidate_configs(cfg: DictConfig, method: str, check_device: bool = T
     from parkour.errors import JobError
     from parkour.job_config import validate_job_config
 
-    cd = cfg.get("codesign") or {}
     for role in (["finetune"] if method in ("ours", "scratch") else []) + ["evaluate"]:
-        job = _with(cfg, cd.get(role))
+        job = role_config(cfg, role)
         with open_dict(job):
             job.job = role
         try:
@@ -91,7 +99,8 @@ class EnvCache:
             from parkour.job_config import seed_everything
 
             seed_everything(int(cfg.seed))  # as parkour.api does before its own build: same robots, same DR draws
-            env = jobs.build_env(jobs.with_xi(cfg, xi))
+            built = jobs.with_xi(cfg, xi)
+            env = jobs.build_env(course_config(built) if role == "evaluate" else built)  # as api.evaluate builds it
             self._envs[role] = (env, env.snapshot())
         env, snap = self._envs[role]
         env.restore(snap)
@@ -110,12 +119,11 @@ def evaluate_candidate(cfg: DictConfig, xi: np.ndarray, method: str, checkpoint:
 
     trial_dir = Path(trial_dir)
     xi_list = [float(v) for v in np.asarray(xi).ravel()]
-    cd = cfg.get("codesign", {}) or {}
     ft_s, iterations, policy = 0.0, 0, checkpoint
     if method in ("ours", "scratch"):
         t0 = time.perf_counter()
         try:
-            ft_cfg = _with(cfg, cd.get("finetune"))
+            ft_cfg = role_config(cfg, "finetune")
             env = None if envs is None else envs.get("finetune", ft_cfg, xi_list)
             ft = api.finetune(ft_cfg, xi_list, checkpoint if method == "ours" else None, trial_dir / "finetune",
                               env=env)
@@ -132,7 +140,7 @@ def evaluate_candidate(cfg: DictConfig, xi: np.ndarray, method: str, checkpoint:
         raise CodesignError(f"codesign.method must be one of {METHODS}, got {method!r}")
     t1 = time.perf_counter()
     try:
-        ev_cfg = _with(cfg, cd.get("evaluate"))
+        ev_cfg = role_config(cfg, "evaluate")
         env = None if envs is None else envs.get("evaluate", ev_cfg, xi_list)
         ev = policies.evaluate(ev_cfg, xi_list, policy, env=env)
         jobs.write_eval_json(trial_dir / "eval.json", ev)  # refuses a non-finite mean return

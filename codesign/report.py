@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import datetime as _dt
 import itertools
+import math
 import sys
 from pathlib import Path
 
@@ -19,6 +20,7 @@ from omegaconf import OmegaConf
 from codesign.record import finished_trials, load_run, pending_trials
 from codesign.space import CodesignError, SearchSpace
 from envs.config import compose
+from parkour.course import summary_line
 from parkour.fileio import atomic_write_text
 
 
@@ -50,6 +52,56 @@ def summarize(meta: dict, events: list[dict]) -> dict:
     ranked = sorted(done, key=lambda t: -t["fitness"])
     return {"meta": meta, "finished": fin, "done": done, "failed": failed, "pending": pending_trials(events),
             "ranked": ranked, "best": ranked[0] if ranked else None, "times": times}
+
+
+def _pct(v) -> str:
+    return "—" if v is None else f"{100 * float(v):.0f} %"
+
+
+def separation(a: dict, b: dict) -> float | None:
+    """How many standard errors of their difference apart two trials' fitness values are (None without stderrs)."""
+    sa, sb = a.get("stderr"), b.get("stderr")
+    if sa is None or sb is None or (sa == 0 and sb == 0):
+        return None
+    return (a["fitness"] - b["fitness"]) / math.hypot(float(sa), float(sb))
+
+
+def fitness_section(summary: dict) -> list[str]:
+    """What the fitness measured: the course, its reward against the policy's training reward, obstacles cleared
+    and falls per trial, and whether the two best designs differ beyond the evaluation noise."""
+    fit, done = summary["meta"].get("fitness"), summary["done"]
+    lines = ["## What the fitness measured", ""]
+    if fit is None:
+        return lines + ["The record does not say (written by an earlier version).", ""]
+    lines.append(f"- course: {summary_line(fit)}")
+    rew = fit.get("reward") or {}
+    if rew.get("as_trained") is None:
+        lines.append("- reward: `env.rewards` of the run; the checkpoint has no config.yaml beside it to compare with")
+    elif rew["as_trained"]:
+        lines.append("- reward: the one the pretrained checkpoint was trained with (its config.yaml)")
+    else:
+        lines.append(f"- reward: **not** the one the pretrained checkpoint was trained with (differs in "
+                     f"{', '.join(rew['differs'])}; its config.yaml)")
+    if done:
+        cleared = [t.get("obstacles_cleared") for t in done if t.get("obstacles_cleared") is not None]
+        falls = [t.get("fall_rate") for t in done if t.get("fall_rate") is not None]
+        if cleared:
+            lines.append(f"- obstacles cleared per robot: {min(cleared):.2f} to {max(cleared):.2f} over the "
+                         f"{len(done)} trials (mean {np.mean(cleared):.2f})"
+                         + (f"; falls {_pct(min(falls))} to {_pct(max(falls))}" if falls else ""))
+        if cleared and max(cleared) == 0.0:
+            lines.append("- **no robot of any trial cleared an obstacle: the ranking is of walking on the run-up, "
+                         "a pipeline check rather than a co-design**")
+    ranked = summary["ranked"]
+    if len(ranked) >= 2:
+        z = separation(ranked[0], ranked[1])
+        if z is None:
+            lines.append("- best against second best: no standard errors recorded")
+        else:
+            verdict = "beyond the evaluation noise" if z > 2 else "**within the evaluation noise** (< 2 SE)"
+            lines.append(f"- best against second best: {ranked[0]['fitness'] - ranked[1]['fitness']:.3g} apart, "
+                         f"{z:.1f} standard errors: {verdict}")
+    return lines + [""]
 
 
 def _hms(s) -> str:
@@ -156,6 +208,7 @@ def render_markdown(summary: dict) -> str:
              f"- trials: {len(summary['finished'])} finished ({len(summary['done'])} done, "
              f"{len(summary['failed'])} failed), {len(summary['pending'])} in flight / interrupted",
              f"- fine-tune iterations: {sum(int(tr.get('iterations') or 0) for tr in summary['finished'])} in total", ""]
+    lines += fitness_section(summary)
     lines += ["## Best morphology", ""]
     if best:
         se = f" ± {best['stderr']:.3g}" if best.get("stderr") is not None else ""
@@ -171,11 +224,13 @@ def render_markdown(summary: dict) -> str:
     else:
         lines += ["No successful trial yet.", ""]
     lines += ["## Top 5 trials", "", "| rank | trial | source | " + " | ".join(names) +
-              " | fitness | stderr | iterations | fine-tune | evaluate |", "|" + "---|" * (len(names) + 8)]
+              " | fitness | stderr | obstacles cleared | falls | iterations | fine-tune | evaluate |",
+              "|" + "---|" * (len(names) + 10)]
     for r, tr in enumerate(summary["ranked"][:5], 1):
         lines.append(f"| {r} | {tr['trial']} | {tr['source']} | " + " | ".join(f"{v:.3f}" for v in tr["xi"]) +
-                     f" | {tr['fitness']:.4g} | {_num(tr.get('stderr'), '.3g')} | {tr.get('iterations') or 0} | "
-                     f"{_hms(tr.get('finetune_s'))} | {_hms(tr.get('evaluate_s'))} |")
+                     f" | {tr['fitness']:.4g} | {_num(tr.get('stderr'), '.3g')} | "
+                     f"{_num(tr.get('obstacles_cleared'), '.2f')} | {_pct(tr.get('fall_rate'))} | "
+                     f"{tr.get('iterations') or 0} | {_hms(tr.get('finetune_s'))} | {_hms(tr.get('evaluate_s'))} |")
     total = t["finetune_s"] + t["evaluate_s"] + t["bo_s"]
     lines += ["", "## Wall time", "", "| part | time | share |", "|---|---|---|"]
     for key, label in (("finetune_s", "fine-tune"), ("evaluate_s", "evaluate"), ("bo_s", "BO (GP fit + qLogNEI)")):
@@ -250,11 +305,16 @@ def write_video(run_dir: Path, overrides=(), log=print) -> dict:
     if best is None:
         raise CodesignError(f"{run_dir}: no finished trial to show")
     task = str(meta.get("task"))
-    common = [f"task={task}", *overrides]   # play.tile_type null: the task's first column (long_jump: gaps)
+    # on the course the fitness ran on (play.tile_type null: the task's first column, long_jump: gaps)
+    common = [f"task={task}", "evaluate.course=true", *overrides]
     recs = []
-    for ckpt, xi in ((best.get("checkpoint") or meta["checkpoint"], best["xi"]), (meta["checkpoint"], [1.0] * 4)):
+    shown = ((best.get("checkpoint") or meta["checkpoint"], best["xi"], f"best: trial {best['trial']}, its policy"),
+             (meta["checkpoint"], [1.0] * 4, "nominal: the generalist"))
+    for k, (ckpt, xi, label) in enumerate(shown):
+        label = f"{label}, xi = {[round(float(v), 2) for v in xi]}"
         try:
-            cfg, _ = jobs.compose_job("play", [f"checkpoint={ckpt}", f"play.xi=[{list(map(float, xi))}]", *common])
+            cfg, _ = jobs.compose_job("play", [f"checkpoint={ckpt}", f"play.xi=[{list(map(float, xi))}]", *common,
+                                               f"play.colour_offset={k}", f"play.label='{label}'"])
             recs.append(P.record(cfg))
         except (jobs.JobError, P.render.RenderError) as e:
             raise CodesignError(f"video: {jobs.one_line(e)}") from None
@@ -262,8 +322,9 @@ def write_video(run_dir: Path, overrides=(), log=print) -> dict:
     report = Path(run_dir) / "report.md"
     if report.is_file() and "best_vs_nominal" not in report.read_text():
         atomic_write_text(report, report.read_text() + (
-            f"## The best candidate against the nominal robot\n\nLeft: trial {best['trial']}, ξ = "
-            f"{[round(v, 3) for v in best['xi']]}, its policy; right: the nominal robot, the generalist "
+            f"## The best candidate against the nominal robot\n\nOn the fitness course, level "
+            f"{cfg.play.level} of the task's first column. Left (orange): trial {best['trial']}, ξ = "
+            f"{[round(v, 3) for v in best['xi']]}, its policy; right (blue): the nominal robot, the generalist "
             f"([video](best_vs_nominal.mp4)).\n\n![best vs nominal](best_vs_nominal_strip.png)\n"))
     log("[codesign.report] " + ", ".join(f"{k} {v}" for k, v in out.items()))
     return out

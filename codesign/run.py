@@ -23,7 +23,7 @@ from omegaconf import DictConfig, OmegaConf
 from codesign.checkpoints import checkpoint_path, resolve_checkpoint  # noqa: F401  (moved there; old names kept)
 from codesign.config import cli_main, compose_config
 from codesign.dispatch import build_dispatch
-from codesign.fitness import METHODS, ParkourFitness, check_candidate_configs
+from codesign.fitness import METHODS, ParkourFitness, check_candidate_configs, fitness_meta
 from codesign.loop import CodesignLoop, LoopSettings
 from codesign.record import TrialRecord
 from codesign.space import CodesignError, SearchSpace
@@ -70,7 +70,8 @@ def prepare(cfg: DictConfig, real_candidates: bool = True):
         check_candidate_configs(cfg, method, check_device=str(cd.dispatch) != "slurm")
     checkpoint = resolve_checkpoint(cfg, method)
     meta = {"task": task_name(cfg), "bounds": space.bounds, "method": method, "xi_names": list(space.names),
-            "checkpoint": checkpoint, "seed": settings.seed, "n_init": settings.n_init, "q": settings.q}
+            "checkpoint": checkpoint, "seed": settings.seed, "n_init": settings.n_init, "q": settings.q,
+            "fitness": fitness_meta(cfg, checkpoint)}
     return space, meta, settings, checkpoint
 
 
@@ -102,6 +103,9 @@ def run_codesign(cfg: DictConfig, fitness: Callable | None = None, log: Callable
         if record.meta.get("checkpoint") != meta["checkpoint"]:
             log(f"[codesign] WARNING: the record's trials used checkpoint {record.meta.get('checkpoint')}, "
                 f"this run uses {meta['checkpoint']}")
+        if record.meta.get("fitness") != meta["fitness"]:
+            log(f"[codesign] WARNING: the record's fitness was measured as {record.meta.get('fitness')}, this run "
+                f"measures {meta['fitness']}: their values do not compare")
         _save_config(cfg, run_dir)
         if overrides is not None and not (run_dir / OVERRIDES_NAME).exists():
             (run_dir / OVERRIDES_NAME).write_text(json.dumps(list(overrides)))

@@ -7,6 +7,8 @@ defaults:
 
 job: diagnose
 checkpoint: null              # the positional CHECKPOINT
+evaluate:
+  course: false               # the training tiles of the task; true: its fitness course (parkour/course.py)
 env:
   num_envs: 64
   curriculum:

@@ -12,11 +12,6 @@ resume: false
 env:
   num_envs: 256               # N robots (EP's evaluation uses 256)
 
-evaluate:
-  out_json: null              # default: <run dir>/eval.json
-  max_steps: null             # cap on policy steps (null: the episode length + 1)
-  progress_s: 30              # print a progress line at most this often during the episode (0: never)
-
 hydra:
   run:
     dir: runs/evaluate/${now:%Y-%m-%d_%H-%M-%S}

@@ -21,3 +21,12 @@ device: cpu                   # cpu | cuda:0
 seed: 1
 torch_threads: null           # CPU threads for torch; null = torch default (experiment=smoke: 1)
 cuda_tf32: true               # TF32 tensor-core matmuls on CUDA (policy, critic, PPO update); no effect on CPU
+
+# How every evaluation runs (parkour.api.evaluate: the evaluate job, each co-design candidate's fitness, the heatmap's
+# cells, the experiments).
+evaluate:
+  course: true                # on the task's fitness course (parkour/course.py, task.course): robots over every
+                              # level in a fixed order, obstacles past the training range; false: the training tiles
+  out_json: null              # the evaluate job's result file; default: <run dir>/eval.json
+  max_steps: null             # cap on policy steps (null: the episode length + 1)
+  progress_s: 30              # print a progress line at most this often during the episode (0: never)

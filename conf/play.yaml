@@ -8,6 +8,8 @@ defaults:
   - _self_
 
 job: play
+evaluate:
+  course: false               # the training tiles of the task; true: its fitness course (parkour/course.py)
 env:
   num_envs: 1                 # set to the number of robots (play.xi)
   curriculum:
@@ -25,6 +27,8 @@ play:
   snapshot_every_s: 0.5       # the strip: one picture per this many seconds
   snapshot_columns: 8
   gif_width: 320              # the GIF is scaled to this width, every second frame (small, for docs)
+  colour_offset: 0            # robot k is drawn in palette colour k + this (recordings put side by side differ)
+  label: null                 # text written on every picture (e.g. which robot and policy it is)
   web: true                   # also the 3D web recording: web_dir/index.html (viser's client) + web_recording
   web_dir: web                # in the run dir
   web_recording: recording.viser

@@ -95,7 +95,7 @@ class SimRenderer:
     camera at ``distance`` [m], ``azimuth`` and ``elevation`` [deg] that the caller points (``look``)."""
 
     def __init__(self, sim, worlds, width: int, height: int, spacing: float, floor: float, distance: float,
-                 azimuth: float, elevation: float):
+                 azimuth: float, elevation: float, colour_offset: int = 0):
         try:
             import mujoco
             self._mj = mujoco
@@ -120,6 +120,7 @@ class SimRenderer:
         self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
         self.camera.distance, self.camera.azimuth, self.camera.elevation = distance, azimuth, elevation
         self._look = None
+        self.colour_offset = int(colour_offset)  # drawn world k gets PALETTE[k + offset]: recordings side by side differ
 
     @staticmethod
     def frame(sim, t: float) -> Frame:
@@ -181,7 +182,7 @@ class SimRenderer:
                 mat = rb @ quat_to_mat(tf[3:])
                 kind, sc = self._kinds[s], fr.shape_scale[s]
                 size = sc if kind == BOX else (sc[0], sc[1], 0) if kind == CAPSULE else (sc[0], 0, 0)
-                rgba = np.r_[robot_rgb(k, self._body[s] in self._trunk_set), 1.0]
+                rgba = np.r_[robot_rgb(k + self.colour_offset, self._body[s] in self._trunk_set), 1.0]
                 self._add(scene, kind, size, pos, mat, rgba)
         return self.renderer.render().copy()
 

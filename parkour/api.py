@@ -15,6 +15,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from parkour import distributed, jobs
+from parkour.course import course_config
 from parkour.errors import JobError
 
 __all__ = ["JobError", "evaluate", "finetune", "load_config", "pretrain"]
@@ -137,7 +138,8 @@ def _stats_summary(stats: dict, n: int) -> dict:
 
 def evaluate(cfg: DictConfig, xi, checkpoint: str, out_json: Path | None = None, env=None, make_policy=None) -> dict:
     """The paper's fitness (eq. 4): cfg.env.num_envs robots of morphology ``xi`` run one full episode each with the
-    deterministic (mean) action of ``checkpoint``'s actor (``env``: an existing ParkourEnv to reuse).  Returns (and
+    deterministic (mean) action of ``checkpoint``'s actor, on the task's fitness course where cfg.evaluate.course
+    (parkour/course.py; ``env``: an existing ParkourEnv to reuse, built by the caller with course_config).  Returns (and
     writes to out_json, refused if the mean return is not finite: jobs.write_eval_json) dict(mean_return, stderr,
     goals_reached, falls, episodes, farthest_gap, highest_platform, per_type, ...).
 
@@ -154,16 +156,16 @@ def evaluate(cfg: DictConfig, xi, checkpoint: str, out_json: Path | None = None,
         jobs.precheck_algo(ckpt, checkpoint, cfg)
     jobs.configure_torch(cfg)
     jobs.seed_everything(int(cfg.seed))
-    env = jobs.build_env(cfg) if env is None else _reuse(env, xi_arr)
+    env = jobs.build_env(course_config(cfg)) if env is None else _reuse(env, xi_arr)
     policy = jobs.inference_policy(env, cfg, ckpt, checkpoint) if make_policy is None else make_policy(env)
     observe = getattr(policy, "observe", None)
 
     n = env.num_envs
-    ev = cfg.get("evaluate") or {}
-    max_steps = int(ev.get("max_steps") or env.max_episode_length + 1)
+    ev = cfg.evaluate
+    max_steps = int(ev.max_steps or env.max_episode_length + 1)
     obs = env.reset()
     env.reset_eval_stats()
-    progress_s = float(ev.get("progress_s") or 0)         # a 1000-step episode of many robots takes minutes on CPU
+    progress_s = float(ev.progress_s or 0)         # a 1000-step episode of many robots takes minutes on CPU
     last_print = time.perf_counter()
     steps = 0
     with torch.inference_mode():

@@ -19,6 +19,7 @@ from omegaconf import OmegaConf
 
 from envs import terrain as T
 from parkour import api, jobs
+from parkour.course import course_config
 from parkour.fileio import atomic_write_json
 
 USAGE = "usage: python -m parkour.diagnose CHECKPOINT [key=value ...]   (overrides of conf/diagnose.yaml)"
@@ -145,7 +146,7 @@ def diagnose(cfg, checkpoint: str) -> dict:
     xi = jobs.validate_morphology(cfg, required=True)
     jobs.configure_torch(cfg)
     jobs.seed_everything(int(cfg.seed))
-    env = jobs.build_env(cfg)
+    env = jobs.build_env(course_config(cfg))  # evaluate.course=true: the fitness course's tiles
     tile_type = env.tile_type.cpu().numpy()
     types = OmegaConf.to_container(cfg.diagnose.types) if cfg.diagnose.types is not None else None
     lv, col = place(tile_type, env.num_envs, mode, int(cfg.diagnose.level), types, ckpt.get("env_state"),

@@ -30,6 +30,7 @@ import torch
 from omegaconf import OmegaConf
 
 from parkour import jobs
+from parkour.course import course_config
 from parkour.errors import sigterm_as_interrupt
 
 USAGE = """usage: python -m parkour.play checkpoint=PATH [key=value ...]   (overrides of conf/play.yaml)
@@ -62,6 +63,17 @@ def tile(cfg, kind: str | None, level: int) -> tuple[int, int]:
     if kind not in types:
         raise jobs.JobError(f"play.tile_type={kind!r}: this task's terrain has {sorted(set(types))}")
     return level, types.index(kind)
+
+
+def caption(img: np.ndarray, text) -> np.ndarray:
+    """img with ``text`` (play.label) written at its bottom left; img itself where there is none."""
+    if not text:
+        return img
+    from PIL import Image, ImageDraw
+
+    im = Image.fromarray(img)
+    ImageDraw.Draw(im).text((8, im.height - 18), str(text), fill=(0, 0, 0))
+    return np.asarray(im)
 
 
 def write_video(frames: list[np.ndarray], fps: int, path: Path) -> None:
@@ -126,7 +138,7 @@ def record(cfg, web_dir: Path | None = None) -> dict:
     cfg.env.num_envs = len(xis)
     jobs.configure_torch(cfg)
     jobs.seed_everything(int(cfg.seed))
-    env = jobs.build_env(cfg)
+    env = jobs.build_env(course_config(cfg))  # evaluate.course: the fitness course's tiles (default: the training ones)
     env.set_morphology(xis)
     n = len(xis)
     obs = env.load_curriculum_state({"terrain_levels": torch.full((n,), lv), "terrain_cols": torch.full((n,), col)})
@@ -134,7 +146,7 @@ def record(cfg, web_dir: Path | None = None) -> dict:
     cam = pc.camera
     rnd = render.SimRenderer(env.sim, range(n), int(pc.width), int(pc.height), float(pc.spacing),
                              floor=float(env._box_floor), distance=float(cam.distance), azimuth=float(cam.azimuth),
-                             elevation=float(cam.elevation))
+                             elevation=float(cam.elevation), colour_offset=int(pc.colour_offset))
     recorder = web.WebRecorder(env.sim, web_dir, str(pc.web_recording), float(pc.spacing), float(cam.distance),
                                float(cam.azimuth), float(cam.elevation)) if web_dir is not None else None
     every = max(1, round(1.0 / (float(pc.fps) * env.dt)))
@@ -148,7 +160,7 @@ def record(cfg, web_dir: Path | None = None) -> dict:
                 fr = render.SimRenderer.frame(env.sim, k * env.dt)
                 trunks = rnd.trunk_positions(fr)
                 rnd.look(trunks.mean(0), smooth=float(cam.smooth) if frames else 0.0)
-                img = rnd.render(fr)
+                img = caption(rnd.render(fr), pc.label)
                 if k % every == 0:
                     frames.append(img)
                     rows.append({"t": fr.t, "trunk": trunks.round(4).tolist(),

@@ -259,6 +259,7 @@ def test_dr_comparison_real_run_is_paired_and_resumable(smoke_policies, tmp_path
 def test_jump_ladder_real_run_reads_the_terrain_ladder(smoke_policies, tmp_path):
     from envs import terrain as T
     from parkour import api
+    from parkour.course import course_config
 
     _, p1 = smoke_policies
     settings = C.load_settings("jump_ladder")
@@ -266,8 +267,9 @@ def test_jump_ladder_real_run_reads_the_terrain_ladder(smoke_policies, tmp_path)
     doc = jump_ladder.run(str(p1), np.array([[1.0, 1.0, 1.0, 1.0]]), 4, SMOKE, out, settings,
                           tasks={"high_jump": "platform"}, log=lambda *_: None)
     r = doc["results"]["high_jump"][0]
-    # the rungs are exactly the platform heights of the smoke terrain (2 levels x 2 obstacles, ladder, capped)
-    cfg = api.load_config("evaluate", SMOKE + ["task=high_jump"])
+    # the rungs are exactly the platform heights of the smoke terrain's fitness course (2 levels x 2 obstacles,
+    # ladder, capped)
+    cfg = course_config(api.load_config("evaluate", SMOKE + ["task=high_jump"]))
     ter = T.generate(cfg.env.terrain, cfg.task.terrain)
     assert [g["value"] for g in r["rungs"]] == sorted(set(np.round(ter.obstacle_value.ravel(), 3).tolist()))
     # curriculum off, 4 robots: ids % rows levels x 2 columns -> every tile once, so every rung on 2 tiles

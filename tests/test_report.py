@@ -102,4 +102,5 @@ def test_report_video_shows_the_best_candidate_beside_the_nominal_robot(tmp_path
     strip = Image.open(tmp_path / "best_vs_nominal_strip.png")
     assert strip.size == (3 * 2 * 96, 64)                           # 0, 0.2, 0.4 s; two robots' pictures each
     assert (tmp_path / "best_vs_nominal.mp4").stat().st_size > 1000
-    assert "best_vs_nominal.mp4" in (tmp_path / "report.md").read_text()
+    text = (tmp_path / "report.md").read_text()
+    assert "best_vs_nominal.mp4" in text and "On the fitness course" in text and "(orange)" in text

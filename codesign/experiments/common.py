@@ -59,10 +59,12 @@ def config_for(job: str, overrides: list[str], checkpoint: str | None = None):
 
 
 def build_env(cfg, xi):
-    """A ParkourEnv for cfg with every robot of morphology xi (later evaluations set their own ξ in place)."""
+    """An evaluation env for cfg (the task's fitness course where evaluate.course, as parkour.api.evaluate builds
+    its own) with every robot of morphology xi (later evaluations set their own ξ in place)."""
     from parkour import jobs
+    from parkour.course import course_config
 
-    return jobs.build_env(jobs.with_xi(cfg, xi))
+    return jobs.build_env(course_config(jobs.with_xi(cfg, xi)))
 
 
 class EnvSnapshot:

@@ -12,6 +12,9 @@ bo:
 evaluate:
   env:
     num_envs: 16              # robots in each fitness evaluation
+    # 8 s, not the smoke 2 s: time to reach the course's first obstacles (the first slot starts 1.5 m ahead of the
+    # spawn point), so that the ranking is of robots jumping gaps, not of walks on the run-up
+    episode_length_s: 8.0
 demo:
   out_root: runs/demo         # each demo run gets <out_root>/<timestamp>/{pretrain,codesign}
   finetune_iterations: 10     # per candidate (paper: 400)

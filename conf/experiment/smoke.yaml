@@ -7,7 +7,7 @@ env:
   terrain:
     num_rows: 2
     num_cols: 2
-    tile_length: 8.0
+    tile_length: 8.5          # 2.5 m obstacle slots: room for the long-jump course's 1.4 m gaps
     tile_width: 2.0
     border: 1.0
     num_obstacles: 2

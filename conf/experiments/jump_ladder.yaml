@@ -15,6 +15,8 @@ min_attempts: 5               # a rung with fewer attempts than this is reported
 timeout_is_failure: true      # an episode that timed out after clearing k obstacles: a failure at obstacle k+1
                               #   (a policy that stands in front of an obstacle fails it); false: no attempt
 value_decimals: 3             # obstacle values (m) are grouped after rounding to this many decimals
+# The ladder runs on the task's fitness course (evaluate.course, parkour/course.py): robots over every level in a
+# fixed order, rungs to the course's top (long jump 1.4 m gaps, high jump 0.9 m platforms).
 overrides:                    # before the command line's
-  - env.curriculum.enabled=false   # fixed tiles spread over every level: every rung of the ladder gets attempts
+  - env.curriculum.enabled=false   # every rung of the ladder gets attempts, also with evaluate.course=false
 out_dir: runs/experiments/jump_ladder

@@ -22,3 +22,4 @@ terrain:
       approach: 0.4
     step:
       height: [0.05, 0.45]      # up-then-down stair; EP 0.1 + 0.35 d
+course: {}                      # the fitness course (parkour/course.py): the training ranges above
