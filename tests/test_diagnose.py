@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from envs import terrain as T
 from parkour import diagnose as D
@@ -109,7 +110,8 @@ def test_diagnose_reports_every_tile_type_of_the_shipped_generalist(tmp_path):
     per = doc["evaluation"]["per_type"]
     assert sorted(per) == sorted(T.TILE_TYPES) and all(v["episodes"] == 1 for v in per.values())
     assert all(0.0 <= v["foot_lift"] < 0.5 for v in per.values()) and "foot lift" in r.stdout
-    # the checkpoint's own curriculum: 6144 robots, none of its platform robots above level 0
+    # the checkpoint's own curriculum: every robot it saved, per tile type
     cur = doc["training_curriculum"]
-    assert sum(v["robots"] for v in cur.values()) == 6144
+    saved = torch.load(GENERALIST, map_location="cpu", weights_only=False)["env_state"]["terrain_levels"]
+    assert sum(v["robots"] for v in cur.values()) == len(saved)
     assert "training curriculum" in r.stdout and "platform" in r.stdout
