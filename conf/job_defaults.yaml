@@ -16,3 +16,15 @@ device: cpu                   # cpu | cuda:0
 seed: 1
 torch_threads: null           # CPU threads for torch; null = torch default (experiment=smoke: 1)
 cuda_tf32: true               # TF32 tensor-core matmuls on CUDA (policy, critic, PPO update); no effect on CPU
+# What a job prints: false, its own [<job>] lines (one per iteration, trial, evaluation; runner.progress_s spaces the
+# iteration lines); true, also the libraries' output: rsl-rl's per-iteration block and model printouts, Warp's
+# banner and module loads, MuJoCo-Warp's in-kernel solver-limit prints (sim.solver_limit_warnings), the ONNX
+# exporter's warnings. The solver limit is counted either way (progress.jsonl solver_limit_worlds, the progress line).
+verbose: false
+warp:
+  # Warp's kernel cache, shared by every process that builds a simulator (co-design candidate jobs, tests, benches):
+  # a process finds the kernels an earlier one compiled instead of compiling them again (a cold cache: ~1 min on a
+  # 2-core CPU, minutes on a GPU). Relative: to the repository; put it on a filesystem every node sees for
+  # codesign.dispatch=slurm (docs/scaling.md). Warp appends its version. WARP_CACHE_PATH, when set, wins.
+  cache_dir: ${oc.env:WARP_CACHE_PATH,.cache/warp}
+  compile_notice_s: 5.0       # print one line once a process has compiled kernels for this long (a cold cache)

@@ -4,7 +4,9 @@
 
 Random actions. Phases are timed with a device synchronisation around the physics call, so the split adds a little
 overhead; "env_steps_per_s" times the same loop without those syncs. `python -m parkour.bench` adds full PPO
-iterations. A benchmark, not a test: it asserts nothing (docs/performance.md records the numbers).
+iterations. "build_s" is the env build without Warp's kernel compilation, "compile_s" that compilation (build and
+warm-up): with a cold kernel cache (conf/job_defaults.yaml warp.cache_dir) the first row compiles, the next ones
+load. A benchmark, not a test: it asserts nothing (docs/performance.md records the numbers).
 """
 
 from __future__ import annotations
@@ -155,6 +157,7 @@ def add_common_args(ap: argparse.ArgumentParser) -> None:
 
 def run(args, extra_columns=None) -> list[dict]:
     """One row per (N, morphology mode); extra_columns(env, cfg) -> dict adds columns (PPO timings)."""
+    from envs import warp_runtime
     from envs.parkour_env import ParkourEnv
 
     steps = args.steps or (200 if args.device.startswith("cuda") else 20)
@@ -163,18 +166,26 @@ def run(args, extra_columns=None) -> list[dict]:
     for n in args.num_envs:
         for homogeneous in modes:
             cfg = load_config(args.device, n, homogeneous, args.overrides)
+            warp_runtime.configure_from(cfg)
+            before = warp_runtime.compile_stats()
             t = time.perf_counter()
             with contacts_off(args.contacts_off):
                 env = ParkourEnv(cfg, cfg.device)
-            row = {"N": n, "xi": "homogeneous" if homogeneous else "heterogeneous",
-                   "build_s": time.perf_counter() - t, **bench_env(env, steps, args.warmup)}
+            build_s = time.perf_counter() - t
+            # Warp's kernel compilation (a cold kernel cache: the first row pays it, whatever its robots) apart from
+            # the build itself; compile_s also counts what the warm-up steps compiled
+            build_s -= warp_runtime.compile_stats().since(before).compile_s
+            row = {"N": n, "xi": "homogeneous" if homogeneous else "heterogeneous", "build_s": build_s,
+                   **bench_env(env, steps, args.warmup)}
             if extra_columns is not None:
                 row.update(extra_columns(env, cfg))
+            row["compile_s"] = warp_runtime.compile_stats().since(before).compile_s
             rows.append(row)
             print(_format([row], header=len(rows) == 1), flush=True)
             del env
     name = torch.cuda.get_device_name(0) if args.device.startswith("cuda") else "cpu"
-    print(f"\ndevice {args.device} ({name}), {steps} timed env steps per row", flush=True)
+    print(f"\ndevice {args.device} ({name}), {steps} timed env steps per row; build_s excludes compile_s, Warp's "
+          f"kernel compilation (kernel cache {warp_runtime.cache_dir()})", flush=True)
     return rows
 
 

@@ -72,6 +72,7 @@ class QuadrupedSim:
         self.policy_dt = self.dt * self.substeps
         self.kp, self.kd = float(c.kp), float(c.kd)
         self.eta = dict(eta) if eta is not None else None  # PD correction coefficients {a, b, c, d} of paper eq. (1)
+        warp_runtime.ensure_configured()  # the kernel cache and Warp's output, before Warp initializes
         self.wp_device = wp.get_device(device)
         self.device = torch.device(wp.device_to_torch(self.wp_device))
         tpl = morph.template()

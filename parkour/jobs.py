@@ -69,8 +69,10 @@ from parkour.runner import (  # noqa: F401  (re-exported)
 
 # -------------------------------------------------------------------------------------------------------- run dir
 def build_env(cfg: DictConfig):
+    from envs import warp_runtime
     from envs.parkour_env import ParkourEnv
 
+    warp_runtime.configure_from(cfg)  # kernel cache and Warp's output, before the first simulator of the process
     return ParkourEnv(cfg, cfg.device)
 
 
