@@ -27,17 +27,25 @@ import newton
 from newton.sensors import SensorContact
 
 from envs import morphology as morph
+from envs import warp_runtime
 from envs.sim_build import (MORPH_FLAGS, base_quat_xyzw, build_model, mujoco_per_world, per_world_shapes,
                              write_box_shapes, write_morphology)
-from envs.sim_kernels import pd_torque, read_state
+from envs.sim_kernels import count_solver_limits, pd_torque, read_state
 
 log = logging.getLogger(__name__)
 # Newton 1.8 declares mujoco ~=3.17 but runs with the pinned mujoco 4.0.1 / mujoco-warp 4.0.0 (newton-1.8 note)
 warnings.filterwarnings("ignore", message="MuJoCo dependency version mismatch", category=newton.NewtonWarning)
 
 
+def _limit_bits() -> int:
+    from mujoco_warp import OverflowType
+
+    return int(OverflowType.ITERATIONS) | int(OverflowType.LS_ITERATIONS)
+
+
 def mute_solver_limit_warnings(mjw_model) -> None:
-    """Stop MuJoCo-Warp printing "(linesearch) iterations limit reached" from inside its kernels.
+    """Stop MuJoCo-Warp printing "(linesearch) iterations limit reached" from inside its kernels (the default,
+    ``sim.solver_limit_warnings`` follows ``verbose``; ``QuadrupedSim.take_solver_limit_worlds`` counts them).
 
     With deliberately few solver iterations (MuJoCo Playground's quadrupeds run 1 iteration / 5 line-search
     iterations) nearly every world hits the limit on every substep, and the device-side printf then dominates the
@@ -45,10 +53,7 @@ def mute_solver_limit_warnings(mjw_model) -> None:
     printing 2.6 M lines (docs/performance.md). MuJoCo-Warp still records the overflow bits per world; only the print
     goes. The mask is a compile-time constant of the solver kernels, so set it before the first step.
     """
-    from mujoco_warp import OverflowType
-
-    limits = int(OverflowType.ITERATIONS) | int(OverflowType.LS_ITERATIONS)
-    mjw_model.opt.warn_overflow = int(mjw_model.opt.warn_overflow) & ~limits
+    mjw_model.opt.warn_overflow = int(mjw_model.opt.warn_overflow) & ~_limit_bits()
 
 
 class QuadrupedSim:
@@ -152,6 +157,8 @@ class QuadrupedSim:
         self._joint_pos, self._joint_vel = arr(n, 12), arr(n, 12)
         self._foot_pos = arr(n, 4, 3)
         self._reset_mask = wp.zeros(n + 1, dtype=wp.bool, device=d)  # SolverMuJoCo.reset wants world_count + 1
+        self._limit_hits = wp.zeros(n, dtype=int, device=d)  # substeps that used the whole solver budget, per world
+        self._limit_bits = _limit_bits()
         t = wp.to_torch
         self.joint_targets = t(self._target)  # what step() copies the caller's targets into
         self.joint_targets[:] = torch.as_tensor(tpl.default_joint_pos, dtype=torch.float32, device=self.device)
@@ -198,6 +205,9 @@ class QuadrupedSim:
             last = s == self.substeps - 1
             self.solver.step(self.state_0, self.state_1, self.control, self.contacts, self.dt,
                              observables=self.observables if last else None)
+            # the solver clears its overflow bits before each step: count this substep's before the next
+            wp.launch(count_solver_limits, dim=self.num_envs, device=self.wp_device,
+                      inputs=[self.solver.mjw_data.overflow, self._limit_bits], outputs=[self._limit_hits])
             self.state_0, self.state_1 = self.state_1, self.state_0
         if self.substeps % 2:  # keep the newest state in the buffer the graph and the torch views were made from
             self.state_1.assign(self.state_0)
@@ -219,6 +229,15 @@ class QuadrupedSim:
         # the warm-up and capture advanced the robots by up to two policy steps: restore the initial state
         self.reset(torch.arange(self.num_envs, device=self.device), self._init_pos.clone(), self._init_yaw.clone(),
                    self._init_q.clone(), self._init_pitch.clone())
+        self._limit_hits.zero_()
+
+    def take_solver_limit_worlds(self) -> int:
+        """How many worlds used the whole solver budget (``sim.iterations`` or ``sim.ls_iterations``) in at least one
+        substep since the last call, which starts the count again. One host sync (at log time, not per step)."""
+        hits = wp.to_torch(self._limit_hits)
+        n = int((hits > 0).sum())
+        hits.zero_()
+        return n
 
     # ------------------------------------------------------------------------------------------------------------
     def step(self, joint_targets: torch.Tensor) -> None:

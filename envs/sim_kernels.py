@@ -1,6 +1,7 @@
-"""Warp kernels of the quadruped simulation: explicit PD torques and the per-step readout of robot state.
+"""Warp kernels of the quadruped simulation: explicit PD torques, the per-step readout of robot state and the count
+of worlds whose solver ran out of iterations.
 
-Both run inside the captured graph of ``QuadrupedSim.step`` (no host work), one thread per (world, joint) or world.
+All run inside the captured graph of ``QuadrupedSim.step`` (no host work), one thread per (world, joint) or world.
 """
 
 from __future__ import annotations
@@ -77,3 +78,14 @@ def read_state(
         p = wp.transform_point(X, local)
         for k in range(3):
             foot_pos[w, leg, k] = p[k]
+
+
+@wp.kernel
+def count_solver_limits(
+    overflow: wp.array[int],  # MuJoCo-Warp's per-world overflow bits of the substep just run
+    bits: int,  # OverflowType.ITERATIONS | LS_ITERATIONS
+    hits: wp.array[int],  # in/out: substeps per world that used the whole solver budget
+):
+    w = wp.tid()
+    if (overflow[w] & bits) != 0:
+        hits[w] = hits[w] + 1

@@ -23,7 +23,9 @@ REPO = Path(__file__).resolve().parents[1]
 # CUDA graphs of the rollout policy step, of the update, of the terrain-box writes and of the resets replay the same
 # computation); everything else comes from the run dir's saved overrides.
 RESUME_MUTABLE = ("device", "runner.max_iterations", "runner.save_interval", "torch_threads", "cuda_tf32",
-                  "algo.cuda_graph_update", "algo.cuda_graph_act", "env.terrain.boxes_in_graph", "env.reset_in_graph")
+                  "algo.cuda_graph_update", "algo.cuda_graph_act", "env.terrain.boxes_in_graph", "env.reset_in_graph",
+                  "verbose", "runner.progress_s", "sim.solver_limit_warnings", "warp.cache_dir",
+                  "warp.compile_notice_s")
 # Overrides that locate the run rather than configure it.
 RUN_LOCATION_KEYS = ("resume", "hydra.run.dir")
 

@@ -1,11 +1,20 @@
 """The rsl-rl runner of a job: ParkourRunner (job metadata in every checkpoint, atomic saves, progress lines),
 its fallback log writer, building it from a job config, and the policies it hands out (inference, export).
+
+What a job prints is its own ``[<job>]`` lines; rsl-rl's console output (its per-iteration block, the model
+printouts, the git-diff note) and the ONNX exporter's warnings only appear with ``verbose=true``
+(conf/job_defaults.yaml).
 """
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
+import io
 import json
+import logging
+import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +30,27 @@ from parkour.fileio import atomic_torch_save
 from parkour.train_cfg import build_train_cfg
 
 META_FORMAT = "parkour-codesign/1"
+# rsl-rl's interval saves go through ParkourRunner.save; runner.save_interval=0 keeps only the final checkpoint, which
+# rsl-rl's `it % save_interval` cannot express: it gets an interval no run reaches and the save skips the first.
+_NO_INTERVAL = 1 << 62
+
+
+@contextlib.contextmanager
+def library_output(verbose: bool):
+    """Within the block, what the libraries print to stdout (rsl-rl's print calls), their Python warnings and the
+    ONNX exporter's log messages are dropped unless ``verbose``."""
+    if verbose:
+        yield
+        return
+    onnx_log = logging.getLogger("torch.onnx")
+    level = onnx_log.level
+    onnx_log.setLevel(logging.ERROR)
+    try:
+        with contextlib.redirect_stdout(io.StringIO()), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            yield
+    finally:
+        onnx_log.setLevel(level)
 
 
 def episode_weighted_logs(steps: list[dict], per_step, count_key: str = "episodes_done") -> list[dict]:
@@ -57,9 +87,13 @@ class ProgressLogger(Logger):
     has logged them: the env's per-episode keys are first weighted by episodes (episode_weighted_logs), and the
     means are taken before rsl-rl's log clears its buffers."""
 
-    def __init__(self, *, per_step_keys, on_log, **kwargs):
+    def __init__(self, *, per_step_keys, on_log, verbose: bool = True, **kwargs):
         super().__init__(**kwargs)
-        self.per_step_keys, self.on_log = per_step_keys, on_log
+        self.per_step_keys, self.on_log, self.verbose = per_step_keys, on_log, verbose
+
+    def init_logging_writer(self) -> None:
+        with library_output(self.verbose):  # "Storing git diff for ..."
+            super().init_logging_writer()
 
     def log(self, **kw) -> None:
         if self.per_step_keys is not None:  # ep_extras stays empty where rsl-rl has no writer (other ranks)
@@ -67,16 +101,33 @@ class ProgressLogger(Logger):
         # rewards per term, falls, levels per type
         episode = {k: float(torch.as_tensor(v, dtype=torch.float32).mean())
                    for k, v in (self.ep_extras[0].items() if len(self.ep_extras) == 1 else ())}
-        super().log(**kw)
+        interrupted = None
+        try:
+            with library_output(self.verbose):  # rsl-rl's ~30-line block per iteration
+                super().log(**kw)
+        except KeyboardInterrupt as e:  # the iteration was trained: its row goes down with the interrupt's checkpoint
+            interrupted = e
         self.on_log(kw, episode)
+        if interrupted is not None:
+            raise interrupted
 
 
 class ParkourRunner(OnPolicyRunner):
     """OnPolicyRunner that embeds job metadata in every checkpoint, saves atomically (a kill mid-save never leaves
-    a truncated model_<it>.pt for resume to trip on) and appends one progress line per iteration."""
+    a truncated model_<it>.pt for resume to trip on), appends one progress.jsonl row per iteration and prints a
+    progress line for the first and last iteration and at most every ``progress_s`` seconds in between (0: every
+    iteration). ``save_interval`` 0 in train_cfg: only the final checkpoint (and the one of an interruption)."""
 
-    def __init__(self, env, train_cfg: dict, log_dir: str | None, device: str, meta: dict, job: str = "train"):
-        super().__init__(env, train_cfg, log_dir=log_dir, device=device)
+    def __init__(self, env, train_cfg: dict, log_dir: str | None, device: str, meta: dict, job: str = "train",
+                 verbose: bool = True, progress_s: float = 0.0):
+        self.final_only = int(train_cfg.get("save_interval", 1)) == 0
+        if self.final_only:
+            train_cfg = {**train_cfg, "save_interval": _NO_INTERVAL}
+        self.verbose, self.progress_s = bool(verbose), float(progress_s)
+        self._last_it: int | None = None  # the last iteration of the learn() call in progress
+        self._printed_at: float | None = None
+        with library_output(self.verbose):  # rsl-rl prints the observation sets and both models
+            super().__init__(env, train_cfg, log_dir=log_dir, device=device)
         obs = env.get_observations()
         self.meta = dict(meta, obs_dims={k: int(v.shape[-1]) for k, v in obs.items()},
                          num_actions=int(env.num_actions), obs_groups=self.cfg["obs_groups"])
@@ -87,9 +138,19 @@ class ParkourRunner(OnPolicyRunner):
             log_dir=base.log_dir, cfg=base.cfg, env_cfg=base.env_cfg, num_envs=base.num_envs,
             is_distributed=self.is_distributed, gpu_world_size=self.gpu_world_size,
             gpu_global_rank=self.gpu_global_rank, device=self.device,
-            per_step_keys=getattr(env, "LOG_PER_STEP_KEYS", None), on_log=self._record)
+            per_step_keys=getattr(env, "LOG_PER_STEP_KEYS", None), on_log=self._record, verbose=self.verbose)
+
+    def learn(self, num_learning_iterations: int, init_at_random_ep_len: bool = False) -> None:
+        start = 0 if self.current_learning_iteration is None else self.current_learning_iteration + 1
+        self._last_it = start + int(num_learning_iterations) - 1
+        try:
+            super().learn(num_learning_iterations, init_at_random_ep_len=init_at_random_ep_len)
+        finally:
+            self._last_it = None
 
     def save(self, path: str, infos: dict | None = None) -> None:
+        if self.final_only and self._last_it is not None and self.current_learning_iteration != self._last_it:
+            return  # an interval save of a run that keeps only its final checkpoint
         saved = self.alg.save()
         saved["iter"] = self.current_learning_iteration
         if hasattr(self.env, "curriculum_state"):  # terrain levels: a resumed run goes on climbing from there
@@ -102,6 +163,8 @@ class ParkourRunner(OnPolicyRunner):
         """One progress.jsonl line and one console line per iteration (ProgressLogger.on_log)."""
         buffers = self.logger.step_buffers
         mean = lambda key: float(np.mean(buffers[key])) if key in buffers and len(buffers[key]) else None  # noqa: E731
+        take = getattr(getattr(self.env, "sim", None), "take_solver_limit_worlds", None)
+        limit = take() if take is not None else None  # worlds whose solver used its whole budget this iteration
         row = {
             "it": kw["it"],
             "mean_reward": mean("Training/mean_reward"),
@@ -113,15 +176,23 @@ class ParkourRunner(OnPolicyRunner):
             **{k: float(v) for k, v in kw["stats_dict"].items()},
             **{f"episode/{k}": v for k, v in episode.items()},
         }
+        if limit is not None:
+            row["solver_limit_worlds"] = limit
         self.progress.append(row)
         if self.logger.log_dir is not None:
             with open(Path(self.logger.log_dir) / "progress.jsonl", "a") as f:
                 f.write(json.dumps(row) + "\n")
+        now = time.monotonic()
+        edge = kw["it"] in (kw["start_it"], kw["total_it"] - 1)
+        if not (edge or self._printed_at is None or now - self._printed_at >= self.progress_s):
+            return
+        self._printed_at = now
         r = "n/a" if row["mean_reward"] is None else f"{row['mean_reward']:.3f}"
         levels = " ".join(f"{k[6:]} {v:.1f}" for k, v in episode.items() if k.startswith("level/"))
         where = f" | levels {levels} | parked {episode['parked']:.0%}" if levels and "parked" in episode else ""
+        solver = f" | solver limit {limit}/{self.env.num_envs} worlds" if limit else ""
         print(f"[{self.job}] it {kw['it'] + 1}/{kw['total_it']} episode reward {r} "
-              f"collect {kw['collect_time']:.2f}s learn {kw['learn_time']:.2f}s{where}", flush=True)
+              f"collect {kw['collect_time']:.2f}s learn {kw['learn_time']:.2f}s{where}{solver}", flush=True)
 
 
 class ScalarsJsonlWriter(LogWriter):
@@ -156,7 +227,9 @@ def build_runner(env, cfg: DictConfig, log_dir: Path | None) -> ParkourRunner:
         "xi": None if cfg.morphology.xi is None else [float(v) for v in cfg.morphology.xi],
     }
     try:
-        return ParkourRunner(env, train_cfg, None if log_dir is None else str(log_dir), cfg.device, meta, cfg.job)
+        return ParkourRunner(env, train_cfg, None if log_dir is None else str(log_dir), cfg.device, meta, cfg.job,
+                             verbose=bool(cfg.get("verbose", False)),
+                             progress_s=float(cfg.runner.get("progress_s") or 0.0))
     except (TypeError, ValueError) as e:  # unknown algorithm kwarg, bad obs group, ...
         raise JobError(f"cannot build the {cfg.algo.name} learner: {one_line(e)}") from None
 
@@ -179,7 +252,8 @@ def export_policy(runner: ParkourRunner, run_dir: Path, export_cfg) -> dict:
         out["jit"] = str(folder / "policy.pt")
     if export_cfg.onnx:
         try:
-            runner.export_policy_to_onnx(str(folder), "policy.onnx")
+            with library_output(runner.verbose):  # the exporter's warnings (torchvision ops, pytree deprecations)
+                runner.export_policy_to_onnx(str(folder), "policy.onnx")
             out["onnx"] = str(folder / "policy.onnx")
         except ImportError as e:  # onnx / onnxscript not installed (e.g. a bare GPU machine): keep the JIT export
             print(f"[export] ONNX export skipped: {one_line(e)}", flush=True)

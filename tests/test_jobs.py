@@ -51,7 +51,11 @@ def test_pretrain_writes_run_dir(pretrained):
     assert len(np.unique(np.round(xi["xi"], 4), axis=0)) == 4  # spatial DR: every robot its own legs
     ckpt = torch.load(run / "model_1.pt", weights_only=False)
     assert ckpt["iter"] == 1 and ckpt["infos"]["algo"] == "dreg"
-    assert "[pretrain] it 2/2" in out  # progress output
+    assert "[pretrain] it 2/2" in out  # progress output ...
+    # ... and only the job's own lines: the libraries' output waits for verbose=true
+    for library in ("Learning iteration", "Actor Model", "Storing git diff", "load on device", "torchvision",
+                    "FutureWarning", "Warp 1."):
+        assert library not in out, library
     rows = [json.loads(l) for l in (run / "progress.jsonl").read_text().splitlines()]
     assert [r["it"] for r in rows] == [0, 1] and rows[0]["Algo/gamma_reg"] == 0.97
     # exported JIT policy == the checkpoint's actor (normalizer included)
@@ -60,6 +64,21 @@ def test_pretrain_writes_run_dir(pretrained):
     assert info["obs_groups"]["actor"] == ["policy", "privileged"]             # the paper's full state s_t
     x = torch.randn(3, sum(info["obs_dims"][g] for g in info["obs_groups"]["actor"]))
     assert jit(x).shape == (3, 12)
+
+
+def test_final_checkpoint_only_spaced_progress_lines_and_verbose_library_output(tmp_path, capsys):
+    # runner.save_interval=0: no interval save, the final checkpoint only; runner.progress_s: the first and the last
+    # iteration's line, none in between within the hour; verbose=true: rsl-rl's own block for every iteration
+    cfg = api.load_config("pretrain", [*SMOKE, "runner.max_iterations=3", "runner.save_interval=0",
+                                       "runner.progress_s=3600", "verbose=true"])
+    out = api.pretrain(cfg, tmp_path / "run")
+    assert [p.name for p in jobs.list_checkpoints(tmp_path / "run")] == ["model_2.pt"]
+    assert out["checkpoint"].endswith("model_2.pt") and out["iterations"] == 3
+    printed = capsys.readouterr().out
+    assert "[pretrain] it 1/3" in printed and "[pretrain] it 3/3" in printed and "[pretrain] it 2/3" not in printed
+    assert printed.count("Learning iteration") == 3 and "Actor Model" in printed
+    rows = [json.loads(l) for l in (tmp_path / "run" / "progress.jsonl").read_text().splitlines()]
+    assert [r["it"] for r in rows] == [0, 1, 2] and all(r["solver_limit_worlds"] == 0 for r in rows)
 
 
 class _Probe:

@@ -296,3 +296,20 @@ def test_solver_limit_warnings_false_silences_the_in_kernel_prints(warnings_on):
     assert out.returncode == 0, out.stderr[-2000:]
     prints = out.stdout.count("iterations limit reached")
     assert (prints > 0) if warnings_on else (prints == 0), f"{prints} limit prints with warnings_on={warnings_on}"
+
+
+def test_worlds_that_use_the_whole_solver_budget_are_counted_without_a_print(sim, fresh, capfd):
+    # The default budget (10 iterations, 10 line-search iterations) suffices for robots holding their stance ...
+    assert sim.take_solver_limit_worlds() == 0
+    hold(sim, 0.5)
+    assert sim.take_solver_limit_worlds() == 0
+    # ... one of each exhausts it in every world on every substep: counted per world, the count starts again after
+    # each read, and MuJoCo-Warp's in-kernel print stays off (sim.solver_limit_warnings follows `verbose`: false)
+    c = group("sim/default")
+    c.iterations, c.ls_iterations = 1, 1
+    tight = QuadrupedSim(XI[:3], cfg=c, device="cpu")
+    assert tight.take_solver_limit_worlds() == 0  # the build's warm-up steps are not counted
+    hold(tight, 0.5)  # spawned 2 cm up: the feet land within the first steps, then the contacts need the solver
+    assert tight.take_solver_limit_worlds() == 3
+    assert tight.take_solver_limit_worlds() == 0
+    assert "limit reached" not in capfd.readouterr().out

@@ -32,9 +32,10 @@ tolerance: 1.0e-8      # MuJoCo's default
 # collider (false) instead of GJK/EPA (true, MuJoCo's default). H200, 6144 robots: physics 1.19 M -> 1.51 M env-steps/s.
 native_ccd: false
 ccd_iterations: 35     # GJK/EPA iterations of the convex (box/sphere vs heightfield prism) collision; MuJoCo's default
-# MuJoCo-Warp prints "iterations limit reached" from its kernels whenever a world uses the whole budget. Set false
-# with a small budget (e.g. iterations=1 ls_iterations=5): the prints, not the solver, then dominate the GPU step.
-solver_limit_warnings: true
+# MuJoCo-Warp prints "iterations limit reached" from its kernels whenever a world uses the whole budget; with a
+# small budget (e.g. iterations=1 ls_iterations=5) the prints, not the solver, dominate the GPU step. Off unless
+# verbose; the worlds that hit the limit are counted either way (QuadrupedSim.take_solver_limit_worlds).
+solver_limit_warnings: ${oc.select:verbose,false}
 nconmax: 48            # contacts per world (MuJoCo-Warp raises 32 to 40; feet, knees, trunk on rough terrain)
 njmax: 208             # constraint rows per world (pyramidal cone: 4 rows per contact + 12 joint limits + margin)
 graph: true            # capture the policy step in a Warp graph (CUDA graph on GPU, Warp's CPU graph on CPU)
