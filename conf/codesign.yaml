@@ -14,8 +14,10 @@ checkpoint: checkpoints/generalist/model.pt  # the pretrained generalist (shippe
 resume: true                  # a run_dir that already holds a record is continued (false: refuse it)
 run_dir: runs/codesign/${task.name}-${codesign.method}
 
-runner:
+runner:                       # each candidate's fine-tune
   max_iterations: 400         # fine-tune iterations per candidate (paper: 400)
+  save_interval: 0            # only the final checkpoint: a resumed co-design re-runs an unfinished candidate anyway
+  progress_s: 30              # the trial lines are the co-design's progress; a fine-tune line at most every 30 s
 
 hydra:
   run:

@@ -133,7 +133,8 @@ def test_finetune_loads_actor_and_critic_not_optimizer_then_evaluate(pretrained,
 
 def test_resume_after_kill_continues_iteration_count(tmp_path):
     run = tmp_path / "killed"
-    args = [*SMOKE, "runner.max_iterations=12", f"hydra.run.dir={run}"]
+    # a checkpoint every iteration, so that the kill comes between two
+    args = [*SMOKE, "runner.max_iterations=12", "runner.save_interval=1", f"hydra.run.dir={run}"]
     proc = _python_m("pretrain", args, start_new_session=True)
     deadline = time.time() + 240
     while not (run / "model_2.pt").exists():

@@ -14,7 +14,6 @@ env:
 runner:
   max_iterations: 2
   num_steps_per_env: 8
-  save_interval: 1
 algo:
   num_mini_batches: 2
   actor:
