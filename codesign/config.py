@@ -21,6 +21,18 @@ def compose_config(name: str, overrides: list[str] | tuple = ()) -> DictConfig:
         raise CodesignError(str(e)) from None
 
 
+def check_values(cfg: DictConfig) -> None:
+    """Every numeric key of a co-design config (codesign.*, heatmap.*, offline.* and the jobs' groups) checked as
+    the parkour jobs check theirs (parkour.job_config.check_values), before the run dir is touched."""
+    from parkour.errors import JobError
+    from parkour.job_config import check_values as check
+
+    try:
+        check(cfg)
+    except JobError as e:
+        raise CodesignError(str(e)) from None
+
+
 def cli_main(prog: str, name: str, doc: str, argv, body: Callable[[list[str]], None], interrupted: str) -> int:
     """The front of the key=value CLIs (codesign.run, codesign.heatmap): ``body(argv)`` composes conf/<name>.yaml and
     runs; bad input (a CodesignError, an unknown override included) is one line on stderr and exit 2, Ctrl-C one

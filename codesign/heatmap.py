@@ -18,7 +18,7 @@ from typing import Callable
 import numpy as np
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from codesign.config import cli_main, compose_config
+from codesign.config import check_values, cli_main, compose_config
 from codesign.fitness import ParkourFitness, check_candidate_configs
 from codesign.grid import cell_xi, grid_values
 from codesign.loop import CodesignLoop, LoopSettings
@@ -142,6 +142,7 @@ def _evaluate_method(checkpoint) -> str:
 
 
 def run_heatmap(cfg: DictConfig, fitness: Callable | None = None, log: Callable[[str], None] = print) -> Path:
+    check_values(cfg)
     hm = cfg.heatmap
     values = grid_values(hm.grid, hm.limits)
     finetune = bool(hm.finetune)

@@ -21,7 +21,7 @@ from typing import Callable
 from omegaconf import DictConfig, OmegaConf
 
 from codesign.checkpoints import checkpoint_path, resolve_checkpoint  # noqa: F401  (moved there; old names kept)
-from codesign.config import cli_main, compose_config
+from codesign.config import check_values, cli_main, compose_config
 from codesign.dispatch import build_dispatch
 from codesign.fitness import METHODS, ParkourFitness, check_candidate_configs
 from codesign.loop import CodesignLoop, LoopSettings
@@ -50,6 +50,7 @@ def _integer(cfg: DictConfig, key: str) -> int:
 def prepare(cfg: DictConfig, real_candidates: bool = True):
     """Validate everything that can be checked before the run dir is touched.
     Returns (space, meta, settings, checkpoint)."""
+    check_values(cfg)  # every numeric key, before the integer-only reads below
     cd = cfg.codesign
     method = str(cd.method)
     if method not in METHODS:

@@ -92,6 +92,22 @@ def _checked_device(device: str) -> None:
         raise JobError(why)
 
 
+def check_values(cfg, prefix: str = "") -> None:
+    """The type and range of every numeric key of ``cfg`` (parkour.config_rules: one rule per key, the key's name in
+    the message), and the cross-key rules. ``prefix``: where ``cfg`` sits when it is a node of its own
+    (conf/experiments/<name>.yaml composes as "experiments.<name>")."""
+    from parkour.config_rules import RuleError, check_config
+
+    try:
+        plain = OmegaConf.to_container(cfg, resolve=True) if OmegaConf.is_config(cfg) else cfg
+    except Exception as e:  # an interpolation that does not resolve: OmegaConf names the key
+        raise JobError(one_line(e)) from None
+    try:
+        check_config(plain, prefix)
+    except RuleError as e:
+        raise JobError(one_line(e)) from None
+
+
 def validate_job_config(cfg: DictConfig, check_device: bool = True) -> None:
     """Check the values a job reads (types, ranges, the device, ξ) right after composing, before anything is built
     or written: a bad one would otherwise surface as a traceback from the env or the runner, some of them after
@@ -105,18 +121,10 @@ def validate_job_config(cfg: DictConfig, check_device: bool = True) -> None:
         except Exception as e:  # a missing value (???) or an interpolation that does not resolve
             raise JobError(f"{key}: {one_line(e)}") from None
 
-    def integer(key: str, low: int, high: int | None = None) -> None:
-        v = value(key)
-        if isinstance(v, bool) or not isinstance(v, int) or v < low or (high is not None and v > high):
-            span = f"in [{low}, {high}]" if high is not None else f">= {low}"
-            raise JobError(f"{key} must be an integer {span}, got {v!r}")
-
-    integer("env.num_envs", 1)
-    if cfg.job in ("pretrain", "finetune"):  # the jobs that train
-        integer("runner.max_iterations", 1)
-    integer("seed", 0, 2**32 - 1)  # numpy's seed range
-    if value("torch_threads") is not None:
-        integer("torch_threads", 1)
+    check_values(cfg)
+    if cfg.job in ("pretrain", "finetune") and value("runner.max_iterations") < 1:  # the jobs that train
+        raise JobError(f"runner.max_iterations must be an integer >= 1 for {cfg.job}, got "
+                       f"{value('runner.max_iterations')!r}")
     device = str(value("device"))
     if check_device:
         _checked_device(device)

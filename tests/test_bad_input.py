@@ -105,6 +105,40 @@ def test_codesign_checks_its_candidates_configs_before_the_first_candidate(overr
     assert not run.exists()
 
 
+@pytest.mark.parametrize("job,override,msg", [
+    ("pretrain", "env.episode_length_s=-1", "env.episode_length_s must be a number > 0"),
+    ("finetune", "algo.gamma_reg=high", "algo.gamma_reg must be a number in (0, 1]"),
+    ("evaluate", "evaluate.max_steps=five", "evaluate.max_steps must be null"),
+    ("play", "play.seconds=five", "play.seconds must be a number > 0"),
+    ("diagnose", "diagnose.level=-1", "diagnose.level must be an integer >= 0"),
+    ("pretrain", "env.num_env=4", "Did you mean env.num_envs?"),
+    ("finetune", "runner.num_steps_per_env=0", "runner.num_steps_per_env"),
+])
+def test_a_bad_number_anywhere_is_one_line_naming_the_key_and_nothing_is_written(job, override, msg, tmp_path,
+                                                                                 capsys):
+    from parkour import diagnose, play
+
+    run = tmp_path / "run"
+    args = [*SMOKE, *(NEEDS.get(job) or [f"checkpoint={GENERALIST}"]), override, f"hydra.run.dir={run}"]
+    if job == "diagnose":
+        rc = diagnose.main([str(GENERALIST), *SMOKE, override, f"hydra.run.dir={run}"])
+    else:
+        rc = play.main(args) if job == "play" else cli.main(job, args)
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and msg in err, err
+    assert not run.exists()
+
+
+def test_more_initial_sobol_points_than_trials_is_refused(tmp_path, capsys):
+    from codesign.run import main as codesign_main
+
+    run = tmp_path / "run"
+    assert codesign_main([*SMOKE, f"run_dir={run}", "codesign.n_trials=3", "codesign.n_init=8"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "codesign.n_init (8) must not exceed codesign.n_trials (3)" in err and len(err.splitlines()) == 1
+    assert not run.exists()
+
+
 # ---- 3. evaluate.out_json is never replaced ---------------------------------------------------------------------
 def test_evaluate_refuses_an_existing_out_json(tmp_path, capsys):
     target = tmp_path / "eval.json"

@@ -68,7 +68,7 @@ def _finals(run_dir):
 
 def test_q2_batch_runs_as_parallel_submitit_jobs(tmp_path):
     run = tmp_path / "run"
-    cfg = _cfg(run, "codesign.dispatch=submitit_local", "codesign.q=2", "codesign.n_trials=4", "codesign.n_init=8")
+    cfg = _cfg(run, "codesign.dispatch=submitit_local", "codesign.q=2", "codesign.n_trials=4", "codesign.n_init=4")
     run_codesign(cfg, fitness=slow_bowl, log=lambda s: None)
     finals, _ = _finals(run)
     assert [t["trial"] for t in finals] == [0, 1, 2, 3] and all(t["status"] == "done" for t in finals)
@@ -85,8 +85,8 @@ def test_q2_batch_runs_as_parallel_submitit_jobs(tmp_path):
 
 def test_failed_and_dead_jobs_are_failed_trials_and_resume_neither_repeats_nor_loses(tmp_path):
     run = tmp_path / "run"
-    common = ["codesign.dispatch=submitit_local", "codesign.q=2", "codesign.n_init=8", "seed=5"]
-    run_codesign(_cfg(run, *common, "codesign.n_trials=4"), fitness=flaky, log=lambda s: None)
+    common = ["codesign.dispatch=submitit_local", "codesign.q=2", "seed=5"]  # every trial a Sobol point
+    run_codesign(_cfg(run, *common, "codesign.n_trials=4", "codesign.n_init=4"), fitness=flaky, log=lambda s: None)
     finals, _ = _finals(run)
     assert [(t["trial"], t["status"]) for t in finals] == [(0, "done"), (1, "failed"), (2, "failed"), (3, "done")]
     assert "boom" in finals[1]["error"] and finals[1]["finetune_s"] == 1.5 and finals[1]["iterations"] == 3
@@ -102,7 +102,7 @@ def test_failed_and_dead_jobs_are_failed_trials_and_resume_neither_repeats_nor_l
         rec.append({"type": "pending", "trial": 4, "attempt": 0, "source": "sobol", "xi": xi4,
                     "xi_unit": [float(v) for v in u], "bo_s": 0.0})
 
-    run_codesign(_cfg(run, *common, "codesign.n_trials=6"), fitness=flaky, log=lambda s: None)
+    run_codesign(_cfg(run, *common, "codesign.n_trials=6", "codesign.n_init=6"), fitness=flaky, log=lambda s: None)
     finals, events = _finals(run)
     assert [t["trial"] for t in finals] == [0, 1, 2, 3, 4, 5]                # nothing lost
     assert sorted(e["trial"] for e in events if e.get("type") == "trial") == [0, 1, 2, 3, 4, 5]  # nothing twice
@@ -161,7 +161,7 @@ def _alive(jobs):
 
 def test_interrupted_codesign_run_cancels_its_jobs_and_keeps_their_trials_pending(tmp_path):
     run = tmp_path / "run"
-    args = ["codesign.dispatch=submitit_local", "codesign.q=2", "codesign.n_trials=2", "codesign.n_init=8"]
+    args = ["codesign.dispatch=submitit_local", "codesign.q=2", "codesign.n_trials=2", "codesign.n_init=2"]
     jobs, stop_s, out = _start_and_stop_run(tmp_path, run, args, signal.SIGINT)
     assert stop_s < 30 and "KeyboardInterrupt" in out, out[-2000:]  # did not wait out the 300 s candidates
     deadline = time.time() + 20
@@ -174,7 +174,7 @@ def test_interrupted_codesign_run_cancels_its_jobs_and_keeps_their_trials_pendin
 
 def test_killed_codesign_run_resumes_in_flight_trials_and_stops_their_orphan_jobs(tmp_path):
     run = tmp_path / "run"
-    args = ["codesign.dispatch=submitit_local", "codesign.q=2", "codesign.n_trials=2", "codesign.n_init=8"]
+    args = ["codesign.dispatch=submitit_local", "codesign.q=2", "codesign.n_trials=2", "codesign.n_init=2"]
     jobs, _, _ = _start_and_stop_run(tmp_path, run, args, signal.SIGKILL)
     assert all(_alive(jobs))  # the kill left them computing
 
@@ -193,7 +193,7 @@ def test_killed_codesign_run_resumes_in_flight_trials_and_stops_their_orphan_job
 def test_gpus_mode_gives_each_candidate_its_own_gpu(tmp_path):
     run = tmp_path / "run"
     cfg = _cfg(run, "codesign.dispatch=gpus", "codesign.dispatcher.gpus=[0,1]", "device=cuda:0", "codesign.q=2",
-               "codesign.n_trials=2", "codesign.n_init=8")
+               "codesign.n_trials=2", "codesign.n_init=2")
     run_codesign(cfg, fitness=slow_bowl, log=lambda s: None)
     finals, _ = _finals(run)
     assert sorted(t["eval"]["cuda_visible_devices"] for t in finals) == ["0", "1"]

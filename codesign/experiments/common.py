@@ -23,8 +23,15 @@ def load_settings(name: str) -> dict:
     from omegaconf import OmegaConf
 
     from envs.config import compose
+    from parkour.errors import JobError
+    from parkour.job_config import check_values
 
-    return OmegaConf.to_container(compose(f"experiments/{name}"), resolve=True)
+    settings = OmegaConf.to_container(compose(f"experiments/{name}"), resolve=True)
+    try:
+        check_values(settings, prefix=f"experiments.{name}")
+    except JobError as e:
+        raise SystemExit(f"error: conf/experiments/{name}.yaml: {e}") from None
+    return settings
 
 
 def parse_overrides(items: list[str]) -> list[str]:

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig, OmegaConf, open_dict
 
+from codesign.config import check_values
 from codesign.offline.policy import KINDS
 from parkour.errors import sigterm_as_interrupt
 from codesign.space import CodesignError
@@ -138,6 +139,7 @@ def main_job(cfg: DictConfig, log=print) -> Path:
     from codesign.offline.policy import check_method_checkpoint
     from codesign.paths import given_checkpoint
 
+    check_values(cfg)  # every numeric key, before anything is read from the config
     oc = cfg.offline
     if str(oc.method) not in KINDS:
         raise CodesignError(f"offline.method must be one of {list(KINDS)}, got {oc.method!r}")
