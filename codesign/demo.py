@@ -1,6 +1,6 @@
 """``make demo`` / ``python -m codesign.demo [codesign overrides]``: a tiny end-to-end co-design on CPU.
 
-1. the generalist: a checkpoint shipped in ``checkpoints/`` (newest ``**/*.pt``, e.g.
+1. the generalist: the co-design's default checkpoint (conf/codesign.yaml ``checkpoint``, the shipped
    ``checkpoints/generalist/model.pt``), else a short smoke pretrain (Spatial-DR over ξ, discount-regularized
    PPO; ``codesign.demo.pretrain_overrides``);
 2. the co-design: ``codesign=demo experiment=smoke``: Sobol + qLogNEI trials, each a short fine-tune of the
@@ -46,12 +46,15 @@ def layout_overrides(path) -> list[str] | None:
     return [f"algo={algo}", f"algo.actor.hidden_dims={actor}", f"algo.critic.hidden_dims={critic}"]
 
 
-def shipped_checkpoint() -> tuple[str, list[str]] | None:
-    """Newest checkpoints/**/*.pt and its layout overrides."""
-    ckpts = sorted((REPO_ROOT / "checkpoints").rglob("*.pt"), key=lambda p: p.stat().st_mtime)
-    for path in reversed(ckpts):
-        if (extra := layout_overrides(path)) is not None:
-            return str(path), extra
+def shipped_checkpoint(default) -> tuple[str, list[str]] | None:
+    """The co-design's default checkpoint (conf/codesign.yaml; relative: to the repository) and its layout
+    overrides, if that file is there and usable."""
+    if not default:
+        return None
+    path = Path(str(default))
+    path = path if path.is_absolute() else REPO_ROOT / path
+    if path.is_file() and (extra := layout_overrides(path)) is not None:
+        return str(path), extra
     return None
 
 
@@ -68,10 +71,10 @@ def main(argv: list[str] | None = None) -> int:
         if user and user[-1] not in ("", "null"):
             ckpt = user[-1]
             extra = (layout_overrides(ckpt) or []) if Path(ckpt).is_file() else []
-            print(f"[demo] using checkpoint={ckpt}")
-        elif (shipped := shipped_checkpoint()) is not None:
+            print(f"[demo] 1/3 the generalist: checkpoint={ckpt}")
+        elif (shipped := shipped_checkpoint(base.checkpoint)) is not None:
             ckpt, extra = shipped
-            print(f"[demo] using the shipped checkpoint {ckpt}")
+            print(f"[demo] 1/3 the generalist: the shipped checkpoint {ckpt}")
         else:
             from parkour import api
 

@@ -40,11 +40,15 @@ def test_codesign_cli_end_to_end(generalist, tmp_path):
     assert [t["status"] for t in fin] == ["done"] * 3, [t.get("error") for t in fin]
     assert [t["source"] for t in fin] == ["sobol", "sobol", "bo"]
     for t in fin:
-        assert Path(t["checkpoint"]).is_file() and str(run_dir) in t["checkpoint"]  # fine-tuned policy kept
+        assert Path(t["checkpoint"]).is_file() and str(run_dir) in t["checkpoint"]  # fine-tuned policy kept ...
+        assert [p.name for p in Path(t["checkpoint"]).parent.glob("model_*.pt")] == ["model_1.pt"]  # ... alone
         assert t["iterations"] == 2 and t["finetune_s"] > 0 and t["evaluate_s"] > 0
         ev = json.loads((Path(t["trial_dir"]) / "eval.json").read_text())
         assert ev["mean_return"] == pytest.approx(t["fitness"]) and ev["num_envs"] == 4
         assert ev["xi"] == pytest.approx(t["xi"])
+    # the co-design's own lines: one per trial, a fine-tune's first and last iteration, nothing of the libraries'
+    assert r.stdout.count("[codesign] trial ") == 3 and r.stdout.count("[finetune] it ") == 6, r.stdout
+    assert "Learning iteration" not in r.stdout and "Actor Model" not in r.stdout
     text = (run_dir / "report.md").read_text()
     assert "long_jump" in text and (run_dir / "best_so_far.png").exists() and (run_dir / "xi_pairs.png").exists()
 
@@ -53,6 +57,15 @@ def test_codesign_cli_end_to_end(generalist, tmp_path):
     r = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
     assert (run_dir / RECORD_NAME).read_bytes() == before
+
+
+def test_the_demo_takes_the_configured_checkpoint_not_any_newest_file(tmp_path):
+    from codesign.demo import REPO_ROOT, shipped_checkpoint
+
+    path, extra = shipped_checkpoint(compose_config("codesign", []).checkpoint)
+    assert path == str(REPO_ROOT / "checkpoints" / "generalist" / "model.pt")
+    assert "algo=dreg" in extra and "algo.actor.hidden_dims=[512, 256, 128]" in extra  # the checkpoint's layout
+    assert shipped_checkpoint(tmp_path / "absent.pt") is None and shipped_checkpoint(None) is None
 
 
 def test_online_pcodp_evaluates_the_generalist(generalist, tmp_path):
