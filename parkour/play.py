@@ -49,8 +49,9 @@ def robots(cfg) -> np.ndarray:
     return validate_xi_batch(np.atleast_2d(xi), tuple(cfg.morphology.bounds))
 
 
-def tile(cfg, kind: str | None, level: int) -> tuple[int, int]:
-    """(level, column) of the tile to play on, from the config (checked before the env is built)."""
+def tile(cfg, kind: str | None, level: int) -> tuple[int, int, str]:
+    """(level, column, tile type) of the tile to play on, from the config (checked before the env is built);
+    ``kind`` None: the task's first column."""
     from envs import terrain as T
 
     R = int(cfg.env.terrain.num_rows)
@@ -58,10 +59,10 @@ def tile(cfg, kind: str | None, level: int) -> tuple[int, int]:
         raise jobs.JobError(f"play.level={level}: the terrain has levels 0..{R - 1}")
     types = T.column_types(cfg.task.terrain, int(cfg.env.terrain.num_cols))
     if kind is None:
-        return level, 0
+        return level, 0, types[0]
     if kind not in types:
         raise jobs.JobError(f"play.tile_type={kind!r}: this task's terrain has {sorted(set(types))}")
-    return level, types.index(kind)
+    return level, types.index(kind), kind
 
 
 def write_video(frames: list[np.ndarray], fps: int, path: Path) -> None:
@@ -118,7 +119,7 @@ def record(cfg, web_dir: Path | None = None) -> dict:
                             f"{pc.web_fps})")
     if int(pc.width) % 2 or int(pc.height) % 2 or min(int(pc.width), int(pc.height)) < 16:
         raise jobs.JobError(f"play.width and play.height must be even and >= 16 (H.264), got {pc.width} x {pc.height}")
-    lv, col = tile(cfg, pc.tile_type, int(pc.level))
+    lv, col, kind = tile(cfg, pc.tile_type, int(pc.level))
     if web_dir is not None:  # both before the (slow) env build; viser first: its check imports nothing of MuJoCo's
         web.check_available()
     render.check_available()
@@ -166,7 +167,7 @@ def record(cfg, web_dir: Path | None = None) -> dict:
     rnd.close()
     web_paths = recorder.close() if recorder is not None else {}
     meta = {"checkpoint": str(cfg.checkpoint), "task": str(cfg.task.name), "xi": xis.tolist(), "level": lv,
-            "tile_type": str(pc.tile_type), "fps": int(pc.fps), "width": int(pc.width), "height": int(pc.height)}
+            "tile_type": kind, "fps": int(pc.fps), "width": int(pc.width), "height": int(pc.height)}
     return {"frames": frames, "snapshots": snaps, "snapshot_t": snap_t, "rows": rows, "meta": meta, "web": web_paths}
 
 

@@ -75,3 +75,13 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, args, message):
 def test_no_renderer_is_one_line_and_exit_2(tmp_path):
     r = _play(f"checkpoint={GENERALIST}", f"hydra.run.dir={tmp_path / 'run'}", env={"MUJOCO_GL": "nothing"})
     assert r.returncode == 2 and "no offscreen renderer" in r.stderr and r.stderr.strip().count("\n") == 0
+
+
+def test_the_tile_played_is_named_by_its_type_when_none_is_given():
+    from parkour import jobs, play
+
+    cfg, _ = jobs.compose_job("play", ["task=long_jump"])
+    assert play.tile(cfg, None, 2) == (2, 0, "gap")          # the task's first column, by name (frames.json, log)
+    cfg, _ = jobs.compose_job("play", [])
+    level, col, kind = play.tile(cfg, "step", 1)
+    assert level == 1 and kind == "step" and col > 0
