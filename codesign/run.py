@@ -7,7 +7,8 @@ ones that were in flight restart. A record of another task / method / search spa
 
 Examples::
 
-    python -m codesign.run checkpoint=checkpoints/pretrain.pt task=long_jump
+    python -m codesign.run task=long_jump                        # checkpoint: the shipped generalist (conf/codesign.yaml)
+    python -m codesign.run checkpoint=runs/pretrain/<stamp>/model_5999.pt task=high_jump
     python -m codesign.run checkpoint=... codesign.method=online_pcodp codesign.q=2
 """
 
