@@ -106,7 +106,10 @@ def evaluate_candidate(cfg: DictConfig, xi: np.ndarray, method: str, checkpoint:
     """Fine-tune (per method) and evaluate one ξ in this process. Returns the loop's result dict.
     ``envs``: reuse simulators across calls (in-process runs) instead of building two per candidate."""
     from codesign.offline import policy as policies  # imported late: the loop and its tests never need the simulator
+    from envs import warp_runtime
     from parkour import api, jobs
+
+    compiled_before = warp_runtime.compile_stats()
 
     trial_dir = Path(trial_dir)
     xi_list = [float(v) for v in np.asarray(xi).ravel()]
@@ -142,8 +145,11 @@ def evaluate_candidate(cfg: DictConfig, xi: np.ndarray, method: str, checkpoint:
         raise CandidateError(f"evaluation failed: {type(e).__name__}: {e}", finetune_s=ft_s, iterations=iterations,
                              checkpoint=policy, evaluate_s=time.perf_counter() - t1) from e
     ev_s = time.perf_counter() - t1
+    compiled = warp_runtime.compile_stats().since(compiled_before)
     out = {"fitness": float(ev["mean_return"]), "stderr": ev.get("stderr"), "iterations": iterations,
-           "finetune_s": ft_s, "evaluate_s": ev_s, "checkpoint": policy}
+           "finetune_s": ft_s, "evaluate_s": ev_s, "checkpoint": policy,
+           # Warp kernels this candidate compiled (a cold kernel cache) rather than loaded; within finetune_s/evaluate_s
+           "warp_compile_s": round(compiled.compile_s, 3), "warp_compiled_modules": compiled.compiled}
     out.update({k: v for k, v in _scalar_items(ev).items()
                 if k not in ("mean_return", "stderr", "checkpoint", "wall_s", "task", "seed")})
     return out

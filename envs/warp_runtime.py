@@ -7,6 +7,10 @@ about a minute on a 2-core CPU and minutes on a GPU for the simulator's modules 
 Newton's glue, ours): separate processes (co-design candidates run as jobs, tests, benchmarks) therefore share one
 cache directory, ``warp.cache_dir`` in conf/job_defaults.yaml.
 
+Processes that start together on a cold cache (a batch of candidate jobs) would each compile the same modules:
+``first_build_lock`` lets the first simulator build of each process take a lock file in the cache, so one compiles
+and the others wait for it and then load (one line says so).
+
 Warp reports every module load through its logger (``warp.set_logger``), with "(compiled)" or "(cached)" and the
 time it took. The logger installed here sums those (``compile_stats``), prints one line once a process has compiled
 for ``warp.compile_notice_s`` seconds (so a cold cache is not a silent minute), and passes Warp's info messages (its
@@ -15,7 +19,9 @@ banner, the module loads) to stdout only with ``verbose``. Warnings and errors a
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import fcntl
 import os
 import re
 import threading
@@ -137,6 +143,42 @@ def ensure_configured() -> None:
         from envs.config import CONF_DIR
 
         configure_from(OmegaConf.load(CONF_DIR / "job_defaults.yaml"))
+
+
+_built = False
+
+
+@contextlib.contextmanager
+def first_build_lock(what: str = "simulator"):
+    """Around the first simulator build of this process: an exclusive lock on ``<kernel cache>/build.lock``, so
+    that of several processes building at once on a cold cache one compiles and the others, once it is done, load
+    what it compiled. Later builds of the process (its modules are loaded) and filesystems without locks go
+    through at once."""
+    global _built
+    if _built:
+        yield
+        return
+    wp.init()  # the cache directory is settled from here on
+    path = Path(str(wp.config.kernel_cache_dir)) / "build.lock"
+    try:
+        f = open(path, "a")
+    except OSError:
+        f = None
+    try:
+        if f is not None:
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                print(f"[warp] another process is building a {what} with the kernel cache {path.parent}: waiting "
+                      "for it, then loading what it compiled", flush=True)
+                fcntl.flock(f, fcntl.LOCK_EX)
+            except OSError:  # no locks on this filesystem
+                pass
+        yield
+        _built = True
+    finally:
+        if f is not None:
+            f.close()  # releases the lock
 
 
 def compile_stats() -> CompileStats:

@@ -73,7 +73,8 @@ def build_env(cfg: DictConfig):
     from envs.parkour_env import ParkourEnv
 
     warp_runtime.configure_from(cfg)  # kernel cache and Warp's output, before the first simulator of the process
-    return ParkourEnv(cfg, cfg.device)
+    with warp_runtime.first_build_lock():  # processes starting together on a cold cache compile once
+        return ParkourEnv(cfg, cfg.device)
 
 
 def env_xi(env) -> np.ndarray | None:

@@ -71,3 +71,31 @@ def test_a_relative_cache_dir_is_relative_to_the_repository():
     assert resolve_cache_dir(".cache/warp") == root / ".cache" / "warp"
     assert resolve_cache_dir("/shared/warp") == Path("/shared/warp")
     assert resolve_cache_dir(None) is None
+
+
+LOCKER = '''
+import sys, time
+from envs import warp_runtime
+
+warp_runtime.configure(sys.argv[1])
+t0 = time.monotonic()
+with warp_runtime.first_build_lock():
+    print(f"HELD after {time.monotonic() - t0:.2f}", flush=True)
+    time.sleep(float(sys.argv[2]))
+with warp_runtime.first_build_lock():  # a later build of the same process does not wait
+    print("AGAIN", flush=True)
+'''
+
+
+def test_the_first_builds_of_processes_sharing_a_cache_take_turns(tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    env.pop("WARP_CACHE_PATH", None)
+    cmd = [sys.executable, "-c", LOCKER, str(tmp_path / "cache")]
+    first = subprocess.Popen([*cmd, "4"], cwd=REPO, env=env, stdout=subprocess.PIPE, text=True)
+    assert first.stdout.readline().startswith("HELD")         # the first process builds (compiles) ...
+    second = subprocess.run([*cmd, "0"], cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+    first.communicate(timeout=60)
+    assert second.returncode == 0, second.stderr[-2000:]
+    lines = second.stdout.splitlines()
+    assert "waiting for it" in lines[0]                         # ... the second says it waits,
+    assert float(lines[1].split()[-1]) > 1.0 and lines[2] == "AGAIN"  # builds after it, and only once waits
