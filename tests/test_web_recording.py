@@ -2,9 +2,9 @@
 CPU, served by the job itself (play.serve=true on a free port); its recording decoded, and its page drawn by
 headless Chromium with software WebGL (SwiftShader).
 
-Chromium: `make install` installs Debian's chromium where it is missing and it runs as root with apt-get. The
+Chromium: `make test` installs Debian's chromium where it is missing and it runs as root with apt-get. The
 screenshot test skips only where that cannot happen (not root, or no apt-get) and no chromium is on PATH; on a root
-machine with apt-get a missing chromium fails the test (the install step did not run).
+machine with apt-get a missing chromium fails the test (make's test-deps step did not run).
 """
 
 from __future__ import annotations
@@ -143,8 +143,8 @@ def _chromium() -> str:
     exe = shutil.which("chromium") or shutil.which("chromium-browser")
     if exe is None:
         if os.geteuid() != 0 or shutil.which("apt-get") is None:
-            pytest.skip("no chromium on PATH, and not root with apt-get to install it (make install does that)")
-        pytest.fail("no chromium on PATH: `make install` installs Debian's chromium (root, apt-get)")
+            pytest.skip("no chromium on PATH, and not root with apt-get to install it (make test does that)")
+        pytest.fail("no chromium on PATH: `make test` installs Debian's chromium (root, apt-get)")
     return exe
 
 
