@@ -133,15 +133,16 @@ def Ends(lo=None) -> Seq:
 
 
 class Linspace(Rule):
-    """[lo, hi, n]: numpy.linspace(lo, hi, n) with lo <= hi and an integer n >= ``min_n``."""
+    """[lo, hi, n]: numpy.linspace(lo, hi, n), two numbers and an integer n >= ``min_n`` (whether lo < hi matters
+    is for the code that reads it: an inverted co-design grid has a message of its own)."""
 
     def __init__(self, min_n: int = 1):
         self.min_n = min_n
-        self.what = f"[low, high, n] with low <= high and an integer n >= {min_n}"
+        self.what = f"[low, high, n]: two numbers and an integer n >= {min_n}"
 
     def check(self, key, v):
         ok = (not isinstance(v, (str, bytes)) and isinstance(v, Sequence) and len(v) == 3
-              and _is_number(v[0]) and _is_number(v[1]) and v[0] <= v[1] and _is_int(v[2]) and v[2] >= self.min_n)
+              and _is_number(v[0]) and _is_number(v[1]) and _is_int(v[2]) and v[2] >= self.min_n)
         if not ok:
             raise RuleError(f"{key} must be {self.what}, got {v!r}")
 
