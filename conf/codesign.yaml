@@ -18,6 +18,7 @@ runner:                       # each candidate's fine-tune
   max_iterations: 400         # fine-tune iterations per candidate (paper: 400)
   save_interval: 0            # only the final checkpoint: a resumed co-design re-runs an unfinished candidate anyway
   progress_s: 30              # the trial lines are the co-design's progress; a fine-tune line at most every 30 s
+  git_diff: false             # it would copy the same diff into every candidate's dir
 
 hydra:
   run:

@@ -18,6 +18,7 @@ runner:
   max_iterations: 400         # per-cell fine-tune iterations when heatmap.finetune=true
   save_interval: 0            # only the final checkpoint: a resumed heatmap re-runs an unfinished cell anyway
   progress_s: 30              # a fine-tune line at most every 30 s
+  git_diff: false             # it would copy the same diff into every candidate's dir
 
 heatmap:
   grid: [0.6, 1.4, 9]         # linspace(lo, hi, n) for both axes (paper: 0.6 ... 1.4, 81 cells)

@@ -24,7 +24,7 @@ REPO = Path(__file__).resolve().parents[1]
 # computation); everything else comes from the run dir's saved overrides.
 RESUME_MUTABLE = ("device", "runner.max_iterations", "runner.save_interval", "torch_threads", "cuda_tf32",
                   "algo.cuda_graph_update", "algo.cuda_graph_act", "env.terrain.boxes_in_graph", "env.reset_in_graph",
-                  "verbose", "runner.progress_s", "sim.solver_limit_warnings", "warp.cache_dir",
+                  "verbose", "runner.progress_s", "runner.git_diff", "sim.solver_limit_warnings", "warp.cache_dir",
                   "warp.compile_notice_s")
 # Overrides that locate the run rather than configure it.
 RUN_LOCATION_KEYS = ("resume", "hydra.run.dir")

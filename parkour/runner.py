@@ -30,6 +30,7 @@ from parkour.fileio import atomic_torch_save
 from parkour.train_cfg import build_train_cfg
 
 META_FORMAT = "parkour-codesign/1"
+REPO = Path(__file__).resolve().parents[1]
 # rsl-rl's interval saves go through ParkourRunner.save; runner.save_interval=0 keeps only the final checkpoint, which
 # rsl-rl's `it % save_interval` cannot express: it gets an interval no run reaches and the save skips the first.
 _NO_INTERVAL = 1 << 62
@@ -119,7 +120,7 @@ class ParkourRunner(OnPolicyRunner):
     iteration). ``save_interval`` 0 in train_cfg: only the final checkpoint (and the one of an interruption)."""
 
     def __init__(self, env, train_cfg: dict, log_dir: str | None, device: str, meta: dict, job: str = "train",
-                 verbose: bool = True, progress_s: float = 0.0):
+                 verbose: bool = True, progress_s: float = 0.0, git_diff: bool = True):
         self.final_only = int(train_cfg.get("save_interval", 1)) == 0
         if self.final_only:
             train_cfg = {**train_cfg, "save_interval": _NO_INTERVAL}
@@ -139,6 +140,9 @@ class ParkourRunner(OnPolicyRunner):
             is_distributed=self.is_distributed, gpu_world_size=self.gpu_world_size,
             gpu_global_rank=self.gpu_global_rank, device=self.device,
             per_step_keys=getattr(env, "LOG_PER_STEP_KEYS", None), on_log=self._record, verbose=self.verbose)
+        # rsl-rl records the code state of the repository around its own package (<run dir>/git/<repo>.diff), which
+        # is this project only where the venv sits inside it: name this project's repository, or none
+        self.logger.git_status_repos = [str(REPO)] if git_diff else []
 
     def learn(self, num_learning_iterations: int, init_at_random_ep_len: bool = False) -> None:
         start = 0 if self.current_learning_iteration is None else self.current_learning_iteration + 1
@@ -229,7 +233,8 @@ def build_runner(env, cfg: DictConfig, log_dir: Path | None) -> ParkourRunner:
     try:
         return ParkourRunner(env, train_cfg, None if log_dir is None else str(log_dir), cfg.device, meta, cfg.job,
                              verbose=bool(cfg.get("verbose", False)),
-                             progress_s=float(cfg.runner.get("progress_s") or 0.0))
+                             progress_s=float(cfg.runner.get("progress_s") or 0.0),
+                             git_diff=bool(cfg.runner.get("git_diff", True)))
     except (TypeError, ValueError) as e:  # unknown algorithm kwarg, bad obs group, ...
         raise JobError(f"cannot build the {cfg.algo.name} learner: {one_line(e)}") from None
 

@@ -42,6 +42,7 @@ def test_codesign_cli_end_to_end(generalist, tmp_path):
     for t in fin:
         assert Path(t["checkpoint"]).is_file() and str(run_dir) in t["checkpoint"]  # fine-tuned policy kept ...
         assert [p.name for p in Path(t["checkpoint"]).parent.glob("model_*.pt")] == ["model_1.pt"]  # ... alone
+        assert not list(Path(t["checkpoint"]).parent.glob("git/*.diff"))  # no copy of the code diff per candidate
         assert t["iterations"] == 2 and t["finetune_s"] > 0 and t["evaluate_s"] > 0
         ev = json.loads((Path(t["trial_dir"]) / "eval.json").read_text())
         assert ev["mean_return"] == pytest.approx(t["fitness"]) and ev["num_envs"] == 4

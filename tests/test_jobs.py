@@ -58,6 +58,10 @@ def test_pretrain_writes_run_dir(pretrained):
         assert library not in out, library
     rows = [json.loads(l) for l in (run / "progress.jsonl").read_text().splitlines()]
     assert [r["it"] for r in rows] == [0, 1] and rows[0]["Algo/gamma_reg"] == 0.97
+    # rsl-rl's record of the code: this repository's commit and changes (runner.git_diff)
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True).stdout.strip()
+    diffs = list((run / "git").glob("*.diff"))
+    assert [d.name for d in diffs] == [f"{REPO.name}.diff"] and head in diffs[0].read_text()
     # exported JIT policy == the checkpoint's actor (normalizer included)
     jit = torch.jit.load(str(run / "exported" / "policy.pt"))
     info = ckpt["infos"]

@@ -3,6 +3,7 @@ num_steps_per_env: 24          # EP: 24 steps/env/iteration
 max_iterations: 6000           # paper: 6000 pre-training iterations (finetune.yaml sets 400)
 save_interval: 50              # model_<it>.pt every N iterations (+ the final one); 0: only the final one
 progress_s: 0                  # a progress line at most this often [s] (the first and last iteration always); 0: every one
+git_diff: true                 # <run dir>/git/<repo>.diff: the commit and uncommitted changes of this repository
 init_at_random_ep_len: true    # spread episode ends over the first rollout (fresh runs only, not resume/fine-tune)
 check_for_nan: true
 logger: tensorboard
