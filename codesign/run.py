@@ -7,7 +7,8 @@ ones that were in flight restart. A record of another task / method / search spa
 
 Examples::
 
-    python -m codesign.run checkpoint=checkpoints/pretrain.pt task=long_jump
+    python -m codesign.run task=long_jump                        # checkpoint: the shipped generalist (conf/codesign.yaml)
+    python -m codesign.run checkpoint=runs/pretrain/<stamp>/model_5999.pt task=high_jump
     python -m codesign.run checkpoint=... codesign.method=online_pcodp codesign.q=2
 """
 
@@ -21,7 +22,7 @@ from typing import Callable
 from omegaconf import DictConfig, OmegaConf
 
 from codesign.checkpoints import checkpoint_path, resolve_checkpoint  # noqa: F401  (moved there; old names kept)
-from codesign.config import cli_main, compose_config
+from codesign.config import check_values, cli_main, compose_config
 from codesign.dispatch import build_dispatch
 from codesign.fitness import METHODS, ParkourFitness, check_candidate_configs, fitness_meta
 from codesign.loop import CodesignLoop, LoopSettings
@@ -50,6 +51,7 @@ def _integer(cfg: DictConfig, key: str) -> int:
 def prepare(cfg: DictConfig, real_candidates: bool = True):
     """Validate everything that can be checked before the run dir is touched.
     Returns (space, meta, settings, checkpoint)."""
+    check_values(cfg)  # every numeric key, before the integer-only reads below
     cd = cfg.codesign
     method = str(cd.method)
     if method not in METHODS:
@@ -93,6 +95,11 @@ def run_codesign(cfg: DictConfig, fitness: Callable | None = None, log: Callable
     cd = cfg.codesign
     run_dir = Path(str(cfg.run_dir)).expanduser().resolve()
     dispatched = str(cd.dispatch) != "local"
+    if dispatched and cfg.get("warp") is not None and cfg.warp.get("cache_dir"):
+        # every job compiles into (or loads from) the kernel cache this process names, wherever it starts
+        from envs.warp_runtime import resolve_cache_dir
+
+        cfg.warp.cache_dir = str(resolve_cache_dir(cfg.warp.cache_dir))
     if fitness is None:  # dispatched: each job is a fresh process running one candidate in-process
         fitness = ParkourFitness(cfg, meta["method"], checkpoint,
                                  mode="inprocess" if dispatched else str(cd.candidate_mode),

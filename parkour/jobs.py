@@ -69,9 +69,12 @@ from parkour.runner import (  # noqa: F401  (re-exported)
 
 # -------------------------------------------------------------------------------------------------------- run dir
 def build_env(cfg: DictConfig):
+    from envs import warp_runtime
     from envs.parkour_env import ParkourEnv
 
-    return ParkourEnv(cfg, cfg.device)
+    warp_runtime.configure_from(cfg)  # kernel cache and Warp's output, before the first simulator of the process
+    with warp_runtime.first_build_lock():  # processes starting together on a cold cache compile once
+        return ParkourEnv(cfg, cfg.device)
 
 
 def env_xi(env) -> np.ndarray | None:
