@@ -260,6 +260,7 @@ RULES: dict[str, Rule] = {
     "task.v_cmd": Opt(Range(0), "env.commands.v_cmd"),
     "task.terrain.proportions.*": Num(0),
     "task.terrain.params.*.*": Either(Num(0), Ends(0)),
+    "task.course.*.*": Either(Num(0), Ends(0)),   # merged over task.terrain.params for evaluations
     # ---- dr
     "dr.physical.friction": Range(0),
     "dr.physical.added_mass": Range(),
@@ -317,6 +318,8 @@ RULES: dict[str, Rule] = {
     "play.snapshot_every_s": Pos(),
     "play.snapshot_columns": Int(1),
     "play.gif_width": Int(16),
+    "play.colour_offset": Int(0),
+    "play.label": Free("text written on the pictures"),
     "play.web_fps": Int(1),
     "play.serve_port": Int(0, 65535),
     # ---- codesign
