@@ -5,7 +5,10 @@ direction +x, W = tile_width); a flat border surrounds the grid.  Heights are me
 heights[r, c] is the terrain height at the vertex (origin_x + c*res, origin_y + r*res), which is also how MuJoCo
 interpolates its hfield.
 
-Each tile: a flat start platform, then `num_obstacles` obstacles, one per equal slot, then an end margin.
+Each tile: a flat start platform, then `num_obstacles` obstacles, one per equal slot, then an end margin. A column's
+type (task.terrain.proportions) names the obstacle function (OBSTACLES: flat, gap, platform, hurdle, step) that
+paints each of its slots on the tile's TileCanvas and returns the obstacle's waypoint x, value and extent; `generate`
+is the grid loop around them.
 Waypoints per tile: start, one per obstacle (gap centre / platform top centre / hurdle / stair tread), end.
 Metadata per obstacle: its value (gap width, platform height, hurdle height, step height) and x extent, so evaluation
 can report the farthest gap / highest platform the robot got past.  Both are the geometry as built on the grid, not the
@@ -33,13 +36,196 @@ vertex row (x-ramps) or column (y-ramps): a 2 * edge_width band centred on each 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
-TILE_TYPES = ("flat", "gap", "platform", "hurdle", "step")
-TYPE_ID = {name: i for i, name in enumerate(TILE_TYPES)}
+
+@dataclass
+class Slot:
+    """What an obstacle function gets: the ``index``-th of a tile's ``count`` equal obstacle slots."""
+
+    x0: float                    # world x where the slot starts
+    length: float                # m along x
+    difficulty: float            # d in [0, 1]: the tile's level, or its rung of the ladder (task.terrain.ladder)
+    index: int
+    count: int
+    params: Mapping | None       # task.terrain.params.<type> (None where the task has no block for the type)
+    rng: np.random.Generator     # the terrain's generator: draw from it in a fixed order
+    canvas: TileCanvas           # where the obstacle paints itself
+
+
+@dataclass
+class Obstacle:
+    """What an obstacle function returns, besides what it painted on the canvas."""
+
+    goal_x: float                # world x of its waypoint (the waypoint's y is drawn by the grid loop)
+    value: float                 # what evaluation reports of it (gap width as built, platform / hurdle / step height)
+    extent: tuple[float, float]  # world x [x0, x1) it spans; cleared once the hind hips are past x1
+    depth: float = 0.0           # a gap's pit depth
+
+
+class TileCanvas:
+    """One tile of the noise-free height grid, painted by its obstacles along x (every obstacle spans the tile's
+    width). ``block`` snaps an obstacle's start to a vertex and its length to whole cells (so a width / length ladder
+    stays monotone on the grid) and returns its built edges: the ramp midpoints, or with ``exact`` (box_exact) the
+    edges as drawn. Every paint is also kept as drawn (``feats``), from which the exact box profile is built."""
+
+    def __init__(self, base: np.ndarray, rows: slice, c0: int, tile_cells: int, x0: float, x1: float,
+                 origin_x: float, res: float, exact: bool):
+        self.base, self.rows, self.c0, self.tile_cells = base, rows, c0, tile_cells
+        self.x0, self.x1, self.origin_x, self.res, self.exact = x0, x1, origin_x, res, exact
+        self.floor = 0.0                                       # the ground's height after the last paint (steps)
+        self.feats: list[tuple[float, float, float]] = []     # (x0, x1, z) as drawn, in painting order
+
+    def cells(self, m: float) -> int:
+        return int(round(m / self.res))
+
+    def vertex(self, x: float) -> int:
+        """The vertex column of world x in this tile."""
+        return self.c0 + self.cells(x - self.x0)
+
+    def edge_x(self, c: int) -> float:
+        """World x of the edge that starts / ends at vertex c: the midpoint of the ramp between c - 1 and c."""
+        return self.origin_x + (c - 0.5) * self.res
+
+    def block(self, x: float, length: float, z: float) -> tuple[float, float]:
+        """Raise (z > 0) or sink (z < 0) [x, x + length) to z; returns its built edges."""
+        ca = self.vertex(x)
+        cb = ca + self.cells(length)
+        self.base[self.rows, ca:cb] = z
+        self.feats.append((x, x + length, z))
+        return (x, x + length) if self.exact else (self.edge_x(ca), self.edge_x(cb))
+
+    def rise(self, x: float, z: float) -> float:
+        """The ground from x to the tile's end at z (a stair's riser and tread; later risers overwrite the rest of
+        the tile); returns the riser's built edge."""
+        ca = self.vertex(x)
+        self.base[self.rows, ca: self.c0 + self.tile_cells] = z
+        self.feats.append((x, self.x1, z))
+        self.floor = z
+        return x if self.exact else self.edge_x(ca)
+
+
+# The obstacle types: name -> function(Slot) -> Obstacle, in type-id order (tile_type holds the index). A new type is
+# one function registered with @obstacle("name") and its block in a task's terrain (proportions + params).
+OBSTACLES: dict[str, Callable[[Slot], Obstacle]] = {}
+
+
+def obstacle(name: str):
+    """Register the decorated function as the obstacle of tile type ``name``."""
+    def register(fn: Callable[[Slot], Obstacle]) -> Callable[[Slot], Obstacle]:
+        if name in OBSTACLES:
+            raise ValueError(f"obstacle type {name!r} is already registered")
+        OBSTACLES[name] = fn
+        return fn
+    return register
+
+
+class _TypeNames(Sequence):
+    """The registered type names in type-id order (a live view of OBSTACLES)."""
+
+    def __getitem__(self, i):
+        return tuple(OBSTACLES)[i]
+
+    def __len__(self) -> int:
+        return len(OBSTACLES)
+
+    def __repr__(self) -> str:
+        return repr(tuple(OBSTACLES))
+
+
+class _TypeIds(Mapping):
+    """type name -> its id, the index stored in Terrain.tile_type (a live view of OBSTACLES)."""
+
+    def __getitem__(self, name: str) -> int:
+        try:
+            return tuple(OBSTACLES).index(name)
+        except ValueError:
+            raise KeyError(name) from None
+
+    def __iter__(self):
+        return iter(OBSTACLES)
+
+    def __len__(self) -> int:
+        return len(OBSTACLES)
+
+
+TILE_TYPES: Sequence[str] = _TypeNames()
+TYPE_ID: Mapping[str, int] = _TypeIds()
+
+
+def _lerp(rng_pair, d):
+    lo, hi = rng_pair
+    return lo + (hi - lo) * d
+
+
+def _fits(kind: str, need: float, slot: float) -> None:
+    if need > slot + 1e-9:
+        raise ValueError(f"a {kind} needs {need:.2f} m but each obstacle slot is {slot:.2f} m: lengthen the tile "
+                         "or use fewer obstacles")
+
+
+@obstacle("flat")
+def flat(s: Slot) -> Obstacle:
+    """Nothing: the waypoint at the slot's centre."""
+    gx = s.x0 + s.length / 2
+    return Obstacle(goal_x=gx, value=0.0, extent=(gx, gx))
+
+
+@obstacle("gap")
+def gap(s: Slot) -> Obstacle:
+    """A pit across the tile, width lerp(params.width, d), depth ~ U(params.depth), at least params.landing of flat
+    ground before and after it inside the slot; the waypoint over its middle."""
+    p = s.params
+    w = _lerp(p["width"], s.difficulty)
+    margin = float(p["landing"])
+    _fits("gap", w + 2 * margin, s.length)
+    x = s.x0 + s.rng.uniform(margin, max(margin, s.length - w - margin))
+    dep = s.rng.uniform(*p["depth"])
+    xa, xb = s.canvas.block(x, w, -dep)
+    return Obstacle(goal_x=(xa + xb) / 2, value=xb - xa, extent=(xa, xb), depth=dep)
+
+
+@obstacle("platform")
+def platform(s: Slot) -> Obstacle:
+    """A box to jump onto, height lerp(params.height, d), length ~ U(params.length), params.approach of flat ground
+    before and after it; the waypoint on its top."""
+    p = s.params
+    h = _lerp(p["height"], s.difficulty)
+    ln = s.rng.uniform(*p["length"])
+    approach = float(p["approach"])
+    _fits("platform", float(p["length"][0]) + 2 * approach, s.length)
+    ln = min(ln, s.length - 2 * approach)
+    x = s.x0 + s.rng.uniform(approach, s.length - ln - approach + 1e-9)
+    xa, xb = s.canvas.block(x, ln, h)
+    return Obstacle(goal_x=(xa + xb) / 2, value=h, extent=(xa, xb))
+
+
+@obstacle("hurdle")
+def hurdle(s: Slot) -> Obstacle:
+    """A bar to jump over, height ~ U(lerp(params.height_lo, d), lerp(params.height_hi, d)), thickness
+    lerp(params.thickness, d)."""
+    p = s.params
+    d = s.difficulty
+    h = s.rng.uniform(_lerp(p["height_lo"], d), _lerp(p["height_hi"], d))
+    t = _lerp(p["thickness"], d)
+    approach = float(p["approach"])
+    _fits("hurdle", t + 2 * approach, s.length)
+    xa, xb = s.canvas.block(s.x0 + s.rng.uniform(approach, s.length - t - approach), t, h)
+    return Obstacle(goal_x=(xa + xb) / 2, value=h, extent=(xa, xb))
+
+
+@obstacle("step")
+def step(s: Slot) -> Obstacle:
+    """An up-then-down stair: the first half of a tile's obstacles climb by lerp(params.height, d), the second half
+    descend; the riser at mid-slot, the tread to the slot's end."""
+    h = _lerp(s.params["height"], s.difficulty)
+    z = s.canvas.floor + h if s.index < s.count // 2 else s.canvas.floor - h
+    xa = s.canvas.rise(s.x0 + s.length / 2, z)
+    return Obstacle(goal_x=s.x0 + s.length * 0.75, value=h, extent=(xa, s.x0 + s.length))
 
 
 @dataclass
@@ -80,17 +266,6 @@ class Terrain:
         return float(self.heights[r, c])
 
 
-def _lerp(rng_pair, d):
-    lo, hi = rng_pair
-    return lo + (hi - lo) * d
-
-
-def _fits(kind: str, need: float, slot: float) -> None:
-    if need > slot + 1e-9:
-        raise ValueError(f"a {kind} needs {need:.2f} m but each obstacle slot is {slot:.2f} m: lengthen the tile "
-                         "or use fewer obstacles")
-
-
 def column_types(task_cfg, num_cols: int) -> list[str]:
     """Assign a tile type to each column from the task's proportions (cumulative, as EP)."""
     names = [n for n in task_cfg["proportions"] if float(task_cfg["proportions"][n]) > 0]
@@ -107,7 +282,8 @@ def column_types(task_cfg, num_cols: int) -> list[str]:
 
 
 def generate(env_terrain_cfg, task_cfg, seed: int | None = None) -> Terrain:
-    """Build the heightfield and tile metadata. env_terrain_cfg = cfg.env.terrain, task_cfg = cfg.task.terrain."""
+    """Build the heightfield and tile metadata. env_terrain_cfg = cfg.env.terrain, task_cfg = cfg.task.terrain.
+    Each tile of a column is painted by its type's obstacle function (OBSTACLES), one call per slot."""
     tc = env_terrain_cfg
     res = float(tc["resolution"])
     R, C = int(tc["num_rows"]), int(tc["num_cols"])
@@ -119,24 +295,6 @@ def generate(env_terrain_cfg, task_cfg, seed: int | None = None) -> Terrain:
 
     def cells(m):
         return int(round(m / res))
-
-    def vertex(x):
-        # vertex column of world x in the current tile (x0, c0)
-        return c0 + cells(x - x0)
-
-    def edge_x(c):
-        # world x of the edge that starts / ends at vertex c: the midpoint of the ramp between vertices c - 1 and c
-        return origin[0] + (c - 0.5) * res
-
-    def block(x, length, z):
-        # set vertex columns [ca, cb) of the current tile's rows to z for an obstacle drawn at world x, its length
-        # snapped to whole cells (so a width / length ladder stays monotone on the grid); returns its built edges,
-        # or with box_exact the drawn ones (the boxes are built from `feats`, not from the grid)
-        ca = vertex(x)
-        cb = ca + cells(length)
-        base[ys, ca:cb] = z
-        feats.append((x, x + length, z))
-        return (x, x + length) if exact else (edge_x(ca), edge_x(cb))
 
     tl, tw, bc = cells(L), cells(W), cells(border)
     nx, ny = R * tl + 2 * bc + 1, C * tw + 2 * bc + 1
@@ -168,17 +326,16 @@ def generate(env_terrain_cfg, task_cfg, seed: int | None = None) -> Terrain:
 
     for i in range(R):
         for j in range(C):
-            feats = tile_feats[i, j] = []                          # (x0, x1, z) as drawn, in painting order
             kind = types[j]
             tile_type[i, j] = TYPE_ID[kind]
             x0, y0 = i * L, j * W
             c0, r0 = bc + i * tl, bc + j * tw                      # vertex index of the tile corner
+            canvas = TileCanvas(base, slice(r0, r0 + tw), c0, tl, x0, x0 + L, origin[0], res, exact)
+            tile_feats[i, j] = canvas.feats
             yc = y0 + W / 2
             spawn[i, j] = (x0 + float(tc["spawn_x"]), yc)
             goals[i, j, 0] = (x0 + start - 0.5, yc)
             goals[i, j, -1] = (x0 + L - end_margin / 2, yc)
-            ys = slice(r0, r0 + tw)
-            level = 0.0                                            # current floor height (steps climb)
             for k in range(n_obs):
                 # difficulty: the tile's level, or a ladder from this level to the next across the tile
                 d = i / max(R - 1, 1)
@@ -186,53 +343,12 @@ def generate(env_terrain_cfg, task_cfg, seed: int | None = None) -> Terrain:
                     d = (i + k / n_obs) / max(R - 1, 1)
                 d = float(min(d, 1.0))
                 difficulty[i, j, k] = d
-                s0 = x0 + start + k * slot                         # slot start (world x)
                 gy = yc + rng.uniform(-lat, lat)
-                if kind == "flat":
-                    gx = s0 + slot / 2
-                    xa, xb, v = gx, gx, 0.0
-                elif kind == "gap":
-                    p = params["gap"]
-                    w = _lerp(p["width"], d)
-                    margin = float(p["landing"])
-                    _fits(kind, w + 2 * margin, slot)
-                    x = s0 + rng.uniform(margin, max(margin, slot - w - margin))
-                    dep = rng.uniform(*p["depth"])
-                    xa, xb = block(x, w, -dep)
-                    depth_out[i, j, k] = dep
-                    gx, v = (xa + xb) / 2, xb - xa
-                elif kind == "platform":
-                    p = params["platform"]
-                    h = _lerp(p["height"], d)
-                    ln = rng.uniform(*p["length"])
-                    _fits(kind, float(p["length"][0]) + 2 * float(p["approach"]), slot)
-                    ln = min(ln, slot - 2 * float(p["approach"]))
-                    x = s0 + rng.uniform(float(p["approach"]), slot - ln - float(p["approach"]) + 1e-9)
-                    xa, xb = block(x, ln, h)
-                    gx, v = (xa + xb) / 2, h
-                elif kind == "hurdle":
-                    p = params["hurdle"]
-                    h = rng.uniform(_lerp(p["height_lo"], d), _lerp(p["height_hi"], d))
-                    t = _lerp(p["thickness"], d)
-                    _fits(kind, t + 2 * float(p["approach"]), slot)
-                    xa, xb = block(s0 + rng.uniform(float(p["approach"]), slot - t - float(p["approach"])), t, h)
-                    gx, v = (xa + xb) / 2, h
-                elif kind == "step":
-                    # up-then-down stair: the first half of the obstacles climb by h, the second half descend
-                    p = params["step"]
-                    h = _lerp(p["height"], d)
-                    up = k < n_obs // 2
-                    ca = vertex(s0 + slot / 2)                     # riser at mid-slot, tread to the slot end
-                    level = level + h if up else level - h
-                    base[ys, ca: c0 + tl] = level                  # later risers overwrite the rest of the tile
-                    feats.append((s0 + slot / 2, x0 + L, level))
-                    xa, xb = (s0 + slot / 2 if exact else edge_x(ca)), s0 + slot
-                    gx, v = s0 + slot * 0.75, h
-                else:  # pragma: no cover
-                    raise ValueError(kind)
-                goals[i, j, k + 1] = (gx, gy)
-                value[i, j, k] = v
-                ox[i, j, k] = (xa, xb)
+                ob = OBSTACLES[kind](Slot(x0 + start + k * slot, slot, d, k, n_obs, params.get(kind), rng, canvas))
+                goals[i, j, k + 1] = (ob.goal_x, gy)
+                value[i, j, k] = ob.value
+                ox[i, j, k] = ob.extent
+                depth_out[i, j, k] = ob.depth
             amp = rng.uniform(*rough)
             sl = (slice(r0, r0 + tw + 1), slice(c0, c0 + tl + 1))
             noise[sl] = np.round(rng.uniform(-amp, amp, size=base[sl].shape) / vres) * vres

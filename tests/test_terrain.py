@@ -216,3 +216,52 @@ def test_curriculum_promote_demote_saturate():
     assert new.tolist() == [1, 0, 2, 1, 2]             # up, down, saturated at top, down, up (all goals)
     rnd = T.update_levels(lv, dist, v, 20.0, allg, OmegaConf.merge(cur, {"top": "random"}), num_rows=3)
     assert 0 <= rnd[2].item() < 3
+
+
+def curb(s: T.Slot) -> T.Obstacle:
+    """A toy obstacle type: a low box of height lerp(params.height, d) and length params.length, params.approach
+    into the slot; the waypoint on its top."""
+    h = T._lerp(s.params["height"], s.difficulty)
+    xa, xb = s.canvas.block(s.x0 + float(s.params["approach"]), float(s.params["length"]), h)
+    return T.Obstacle(goal_x=(xa + xb) / 2, value=h, extent=(xa, xb))
+
+
+CURB_TASK = {"ladder": False, "proportions": {"curb": 1.0},
+             "params": {"curb": {"height": [0.05, 0.25], "length": 0.6, "approach": 0.5}}}
+
+
+@pytest.fixture
+def with_curb(monkeypatch):
+    """The toy type registered for one test: one function, as docs/extending.md describes."""
+    monkeypatch.setitem(T.OBSTACLES, "curb", curb)
+    assert T.TILE_TYPES[-1] == "curb" and T.TYPE_ID["curb"] == len(T.TILE_TYPES) - 1
+    return curb
+
+
+@pytest.mark.parametrize("exact", [False, True])
+def test_a_new_obstacle_type_is_one_function_and_one_config_block(with_curb, exact):
+    cfg = env_cfg(terrain={"box_exact": exact})
+    ter = T.generate(cfg.terrain, OmegaConf.create(CURB_TASK))
+    assert (ter.tile_type == T.TYPE_ID["curb"]).all()
+    for i in range(ter.num_rows):
+        h = 0.05 + 0.2 * i / (ter.num_rows - 1)
+        np.testing.assert_allclose(ter.obstacle_value[i], h)
+        for j in range(ter.num_cols):
+            y = ter.goals[i, j, 0, 1]
+            for k in range(ter.obstacle_value.shape[2]):
+                xa, xb = ter.obstacle_x[i, j, k]
+                assert xb - xa == pytest.approx(0.6, abs=1e-9 if exact else ter.resolution)
+                assert xa < ter.goals[i, j, k + 1, 0] < xb                   # the waypoint on its top
+                if not exact:                                                # the heightfield: snapped cells
+                    assert ter.height_at((xa + xb) / 2, y) == pytest.approx(h, abs=0.03)
+                    assert abs(ter.height_at(xa - 0.15, y)) < 0.03
+            # the box profile: one segment at the curb's height per obstacle, its edges where obstacle_x says
+            prof = ter.profile[i, j][~np.isnan(ter.profile[i, j, :, 0])]
+            tops = prof[np.isclose(prof[:, 2], h)]
+            assert len(tops) == ter.obstacle_value.shape[2]
+            np.testing.assert_allclose(tops[:, :2], ter.obstacle_x[i, j], atol=1e-9)
+
+
+def test_an_unregistered_type_is_refused_with_the_known_ones():
+    with pytest.raises(ValueError, match=r"unknown tile type 'curb'.*'flat', 'gap'"):
+        T.generate(env_cfg().terrain, OmegaConf.create(CURB_TASK))
