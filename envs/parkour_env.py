@@ -25,8 +25,10 @@ extras: "time_outs" (N,) bool; "log" (on steps where episodes end; with env.rese
   parkour.runner's runner weights the per-episode keys by episodes_done when it logs an iteration
   (LOG_PER_STEP_KEYS), so they are means over its episodes.
 Evaluation: reset(), reset_eval_stats(), step ..., episode_stats("first"|"mean") -> STAT_KEYS, rew_<term>, "episodes".
-The task (waypoints, rewards, terminations) is the TaskTerms mixin (envs.task_terms), the episode bookkeeping
-(statistics, log means, curriculum, new-episode buffers) the EpisodeBook mixin (envs.episodes).
+The task is plain functions of the env and the step's state (envs.task_terms.StepState): the waypoints and
+terminations (envs.task_terms), the reward terms (envs.rewards), the episode bookkeeping (statistics, log means,
+curriculum, new-episode buffers: envs.episodes). Every attribute of the env is declared in the class body and set
+in __init__ (the _build_* / _init_* steps).
 Morphology (cfg.morphology.xi / cfg.dr.mode): a fixed ξ for all worlds if morphology.xi is set; else spatial
 (each world ξ ~ U(bounds)), none (nominal), temporal (all worlds the first of the 81-grid; switch with set_morphology).
 """
@@ -50,9 +52,9 @@ from envs import observations as O
 from envs import rewards as R
 from envs import terrain as T
 from envs.cuda_graphs import capture, side_stream
-from envs.episodes import STAT_KEYS, EpisodeBook
+from envs import episodes as E
+from envs import task_terms as K
 from envs.sim import QuadrupedSim
-from envs.task_terms import TaskTerms
 
 HIP_IDX = (0, 3, 6, 9)
 
@@ -112,41 +114,140 @@ def _switch(value, auto: bool, key: str) -> bool:
     raise ValueError(f"{key} must be true, false or auto, got {value!r}")
 
 
-class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
+class ParkourEnv(VecEnv):
     # extras["log"]: these keys are means over all robots in the step; the others are means over the episodes that
-    # ended in it, which parkour.runner.episode_weighted_logs weights by episodes_done when an iteration is logged
-    LOG_PER_STEP_KEYS = ("terrain_level", "episodes_done", "parked")  # + level/<type>, parked/<type> (instance)
+    # ended in it, which parkour.runner.episode_weighted_logs weights by episodes_done when an iteration is logged.
+    # The instance's tuple adds level/<type> and parked/<type> of the tile types present.
+    LOG_PER_STEP_KEYS: tuple[str, ...] = ("terrain_level", "episodes_done", "parked")
+    # dynamics that dr.physical.resample_on_reset redraws at resets
+    SNAPSHOT_DYNAMICS = ("friction", "added_mass", "com_offset", "motor_strength")
+
+    # ---- every attribute of an env, set in __init__ and the _build_* / _init_* steps it calls, in that order ----
+    cfg: DictConfig
+    env_cfg: _Plain                      # cfg.env, cfg.task, cfg.dr, cfg.env.rewards as plain dicts (read per step)
+    task_cfg: _Plain
+    dr_cfg: _Plain
+    reward_cfg: _Plain
+    device: torch.device
+    num_envs: int
+    num_actions: int
+    _rng: np.random.Generator            # ξ draws (Spatial-DR)
+    _gen: torch.Generator                # tiles, dynamics DR, commands, spawn yaw, pushes
+    # terrain (_build_terrain)
+    terrain: T.Terrain
+    box_terrain: bool                    # env.terrain.physics == "boxes"
+    _box_floor: float                    # box terrain: the floor under every tile's boxes (module docstring of terrain)
+    sampler: T.HeightSampler | T.ProfileSampler
+    scan_points: torch.Tensor            # (P, 2) the height scan's points around the base
+    tile_goals: torch.Tensor             # (R, C, G, 2) every tile's waypoints
+    tile_spawn: torch.Tensor             # (R, C, 2)
+    tile_value: torch.Tensor             # (R, C, K) obstacle values
+    tile_obs_end: torch.Tensor           # (R, C, K) obstacle far edge x
+    tile_type: torch.Tensor              # (R, C) type ids (terrain.TYPE_ID)
+    clear_behind: float                  # an obstacle is cleared once the hind hips (this far behind the base) pass it
+    num_goals: int
+    curriculum: bool                     # env.curriculum.enabled
+    _arange: torch.Tensor                # (N,) 0 ... N - 1
+    terrain_levels: torch.Tensor         # (N,) every robot's tile: level (row) ...
+    terrain_cols: torch.Tensor           # (N,) ... and type column
+    log_types: list[str]                 # the tile types present, logged as level/<type>, parked/<type>
+    _type_ids: torch.Tensor              # (len(log_types),)
+    # robots and the simulation (_build_sim)
+    sim: QuadrupedSim
+    dt: float                            # = step_dt: the policy step [s]
+    step_dt: float
+    max_episode_length: int              # policy steps
+    q0: torch.Tensor                     # (12,) default joint positions
+    hip_idx: torch.Tensor                # (4,) hip abduction joints
+    action_scale: float
+    clip_actions: float
+    _v_range: tuple[float, float]        # the episodes' command speed ~ U(range) (task.v_cmd or env.commands.v_cmd)
+    _yaw_range: float                    # spawn yaw ~ U(-r, r)
+    push_interval: int                   # policy steps between pushes (0: none)
+    # rewards (_init_rewards)
+    reward_scales: dict[str, float]      # every registered term's weight
+    reward_terms: tuple[str, ...]        # the terms of non-zero weight, computed each step in this order
+    episode_sums: dict[str, torch.Tensor]  # (N,) per term: its weighted sum over the current episode
+    # persistent buffers (_init_buffers): updated in place, the captured graphs read and write these addresses
+    actions: torch.Tensor                # (N, 12) this step's clipped actions
+    last_actions: torch.Tensor
+    last_joint_vel: torch.Tensor
+    last_torques: torch.Tensor
+    _targets: torch.Tensor               # (N, 12) joint targets
+    v_cmd: torch.Tensor                  # (N,) the episode's command speed
+    goal_idx: torch.Tensor               # (N,) long: the current waypoint
+    env_goals: torch.Tensor              # (N, G, 2) the waypoints of every robot's tile
+    env_spawn: torch.Tensor              # (N, 3) where the episode started
+    max_x: torch.Tensor                  # (N,) farthest x of the episode
+    ep_return: torch.Tensor              # (N,) the episode's return so far
+    _episode_length: torch.Tensor        # (N,) long: policy steps into the episode (episode_length_buf)
+    _rew: torch.Tensor                   # (N,) this step's reward
+    _dones: torch.Tensor                 # (N,) bool: this step ended the episode ...
+    _terminated: torch.Tensor            # ... by a fall ...
+    _time_out: torch.Tensor              # ... or a time-out
+    _diverged: torch.Tensor              # (N,) bool: the physics blew up this step (_quarantine_diverged)
+    _obs_mask: torch.Tensor              # (N,) bool: the history of these robots starts again
+    _rand_v: torch.Tensor                # (N,) the next resets' random draws (_draw_reset_randoms)
+    _spawn_yaw: torch.Tensor
+    _rand_level: torch.Tensor
+    _rand_col: torch.Tensor
+    _rand_switch: torch.Tensor
+    _park_steps: int                     # parked robots (module docstring)
+    _park_progress: float
+    _progress_x: torch.Tensor            # (N,) farthest x when it last grew by env.parked.min_progress ...
+    _progress_step: torch.Tensor         # ... and the episode step then
+    _parked: torch.Tensor                # (N,) bool
+    _log_keys: list[str]                 # extras["log"]'s keys, in the order of ...
+    _log_vec: torch.Tensor               # ... this step's log means
+    history: torch.Tensor                # (N, H, 48) proprioceptive history
+    _stats_first: dict[str, torch.Tensor]  # evaluation statistics: the first completed episode's ...
+    _stats_sum: dict[str, torch.Tensor]    # ... and their sum over completed episodes
+    _stats_count: torch.Tensor           # (N,) long: completed episodes
+    _obs: dict[str, torch.Tensor]        # the observation groups, written in place each step
+    extras: dict
+    common_step_counter: int             # policy steps since the build (times the pushes)
+    _scheduled_morphology: tuple | None  # (ξ, on_switch) applied at the end of the next step
+    # CUDA graphs
+    _graphs: dict[str, torch.cuda.CUDAGraph]
+    _use_graphs: bool
+    _boxes_in_graph: bool
+    _reset_in_graph: bool
 
     def __init__(self, cfg, device: str = "cpu"):
         self.cfg = cfg
-        self._env, self._task, self._dr = _Plain.of(cfg.env), _Plain.of(cfg.task), _Plain.of(cfg.dr)
-        ec, tk = self._env, self._task
+        self.env_cfg, self.task_cfg, self.dr_cfg = _Plain.of(cfg.env), _Plain.of(cfg.task), _Plain.of(cfg.dr)
+        self.reward_cfg = self.env_cfg.rewards
         self.device = torch.device(device)
-        self._scheduled_morphology = None  # (ξ, on_switch) applied at the end of the next step
-        self.num_envs = n = int(ec.num_envs)
+        self.num_envs = int(self.env_cfg.num_envs)
         self.num_actions = 12
         seed = int(cfg.seed)
         self._rng = np.random.default_rng(seed)
         self._gen = torch.Generator(device=self.device)
         self._gen.manual_seed(seed)
+        self._build_terrain()
+        self._build_sim()
+        self._init_rewards()
+        self._init_buffers()
+        self.reset()
 
-        # terrain and the per-env tile assignment
-        self.terrain = T.generate(ec.terrain, tk.terrain)
-        ter = self.terrain
+    def _build_terrain(self) -> None:
+        """The terrain, its per-tile tensors and every robot's tile."""
+        ec, n = self.env_cfg, self.num_envs
+        self.terrain = ter = T.generate(ec.terrain, self.task_cfg.terrain)
         physics = str(ec.terrain.physics)
         if physics not in ("heightfield", "boxes"):
             raise ValueError(f"env.terrain.physics={physics!r}: expected 'heightfield' or 'boxes'")
         self.box_terrain = physics == "boxes"
         # box terrain: every robot's own tile as boxes on a floor this far below the lowest top (terrain docstring)
-        self._box_floor = float(np.nanmin(ter.profile[..., 2])) - float(cfg.sim.safety_plane_depth)
+        self._box_floor = float(np.nanmin(ter.profile[..., 2])) - float(self.cfg.sim.safety_plane_depth)
         self.sampler = (T.ProfileSampler(ter, n, self._box_floor, self.device) if self.box_terrain
                         else T.HeightSampler(ter, self.device))
         self.scan_points = T.scan_grid(ec.scan, self.device)
         f32 = dict(dtype=torch.float32, device=self.device)
-        self.tile_goals = torch.as_tensor(ter.goals, **f32)                   # (R, C, G, 2)
-        self.tile_spawn = torch.as_tensor(ter.spawn_xy, **f32)                # (R, C, 2)
-        self.tile_value = torch.as_tensor(ter.obstacle_value, **f32)          # (R, C, K)
-        self.tile_obs_end = torch.as_tensor(ter.obstacle_x[..., 1], **f32)    # (R, C, K) far edge x
+        self.tile_goals = torch.as_tensor(ter.goals, **f32)
+        self.tile_spawn = torch.as_tensor(ter.spawn_xy, **f32)
+        self.tile_value = torch.as_tensor(ter.obstacle_value, **f32)
+        self.tile_obs_end = torch.as_tensor(ter.obstacle_x[..., 1], **f32)
         # an obstacle is cleared once the hind hips are past its far edge, not the trunk centre: a robot that
         # straddles a hurdle or hangs over a gap's far edge with its hind legs has not cleared it
         tpl = morph.template()
@@ -154,95 +255,107 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
         self.tile_type = torch.as_tensor(ter.tile_type, device=self.device)
         self.num_goals = ter.num_goals
         self.curriculum = bool(ec.curriculum.enabled)
-        ids = torch.arange(n, device=self.device)
-        self._arange = ids
+        self._arange = torch.arange(n, device=self.device)
         self.terrain_levels, self.terrain_cols = assign_tiles(n, ter.num_rows, ter.num_cols, ec.curriculum,
                                                               self._gen, self.device)
         self.sampler.assign(torch.ones(n, dtype=torch.bool, device=self.device), self.terrain_levels,
                             self.terrain_cols)
+        self.log_types = [t for t in T.TILE_TYPES if (ter.tile_type == T.TYPE_ID[t]).any()]
+        self._type_ids = torch.tensor([T.TYPE_ID[t] for t in self.log_types], device=self.device)
 
-        # morphology and the simulation
-        xi = initial_xi(cfg, n, self._rng)
+    def _build_sim(self) -> None:
+        """The robots' legs (cfg.morphology.xi / cfg.dr.mode), the simulation on the terrain, and its dynamics DR
+        (EP: drawn once per world at build)."""
+        cfg, ec = self.cfg, self.env_cfg
+        xi = initial_xi(cfg, self.num_envs, self._rng)
         pose = morph.standing_pose(xi)  # computed once, then owned (and kept current) by the sim
-        spawn = self._spawn_pos(torch.as_tensor(pose[0], **f32))
-        terrain = (dict(terrain_boxes=self._terrain_boxes(ids), plane_height=self._box_floor) if self.box_terrain
-                   else dict(heights=ter.heights, resolution=ter.resolution, origin_xy=ter.origin_xy))
-        self.sim = QuadrupedSim(xi, cfg=cfg.sim, device=str(device), spawn_pos=spawn.cpu().numpy(),
+        spawn = self._spawn_pos(torch.as_tensor(pose[0], dtype=torch.float32, device=self.device))
+        ter = self.terrain
+        terrain = (dict(terrain_boxes=self._terrain_boxes(self._arange), plane_height=self._box_floor)
+                   if self.box_terrain else dict(heights=ter.heights, resolution=ter.resolution,
+                                                 origin_xy=ter.origin_xy))
+        self.sim = QuadrupedSim(xi, cfg=cfg.sim, device=str(self.device), spawn_pos=spawn.cpu().numpy(),
                                 stand_pose=pose, eta=OmegaConf.to_container(cfg.morphology.eta), **terrain)
         self.dt = self.step_dt = self.sim.policy_dt
         self.max_episode_length = int(math.ceil(float(ec.episode_length_s) / self.dt))
-        self._episode_length = torch.zeros(n, dtype=torch.long, device=self.device)
         self.q0 = self.sim.default_joint_pos.clone()
         self.hip_idx = torch.tensor(HIP_IDX, device=self.device)
         self.action_scale = float(ec.action_scale)
         self.clip_actions = float(ec.clip_actions)
-        v = tk.v_cmd or ec.commands.v_cmd   # a task may fix its command range
+        v = self.task_cfg.v_cmd or ec.commands.v_cmd   # a task may fix its command range
         self._v_range = (float(v[0]), float(v[1]))
         self._yaw_range = float(ec.spawn.yaw_range)
+        self._apply_dynamics_dr(self._arange)
+        dr = self.dr_cfg
+        self.push_interval = int(round(float(dr.push.interval_s) / self.dt)) if bool(dr.push.enabled) else 0
 
-        # reward configuration
-        rc = ec.rewards
+    def _init_rewards(self) -> None:
+        """Every registered reward term's weight (env.rewards.scales), and the episode sums of those that count."""
+        rc = self.reward_cfg
+        missing = [k for k in R.TERMS if k not in rc.scales]
+        if missing:
+            raise ValueError(f"env.rewards.scales has no weight for the reward term(s) {missing}")
+        unknown = sorted(set(rc.scales) - set(R.TERMS))
+        if unknown:
+            raise ValueError(f"env.rewards.scales: unknown reward term(s) {unknown}; known: {tuple(R.TERMS)}")
         self.reward_scales = {k: float(rc.scales[k]) for k in R.TERMS}
         unknown = sorted(set(rc.obstacle_tile_scale or {}) - set(R.TERMS))
         if unknown:
-            raise ValueError(f"env.rewards.obstacle_tile_scale: unknown reward term(s) {unknown}; known: {R.TERMS}")
-        if self.reward_scales["collision"] != 0.0 and not hasattr(self.sim, "body_contact_force"):
-            raise ValueError("rewards.scales.collision != 0 needs body contact forces, which QuadrupedSim does not "
-                             "expose (only foot_contact_force)")
-        self.episode_sums = {k: torch.zeros(n, device=self.device) for k in R.TERMS if self.reward_scales[k] != 0}
+            raise ValueError(f"env.rewards.obstacle_tile_scale: unknown reward term(s) {unknown}; "
+                             f"known: {tuple(R.TERMS)}")
+        if self.reward_scales["collision"] != 0.0 and self.sim.body_contact_force is None:
+            raise ValueError("rewards.scales.collision != 0 needs body contact forces: set sim.body_contact_sensor")
+        self.reward_terms = tuple(k for k in R.TERMS if self.reward_scales[k] != 0)
+        self.episode_sums = {k: torch.zeros(self.num_envs, device=self.device) for k in self.reward_terms}
 
-        # domain randomisation (EP: drawn once per world at build)
-        self._apply_dynamics_dr(ids)
-        dr = self._dr
-        self.push_interval = int(round(float(dr.push.interval_s) / self.dt)) if bool(dr.push.enabled) else 0
-        self.common_step_counter = 0
-
-        # persistent buffers (updated in place: the captured graphs read and write these addresses)
-        z = lambda *s: torch.zeros(*s, device=self.device)  # noqa: E731
+    def _init_buffers(self) -> None:
+        """Every persistent buffer, zeroed (reset() then starts every episode)."""
+        ec, n, dev = self.env_cfg, self.num_envs, self.device
+        z = lambda *s: torch.zeros(*s, device=dev)  # noqa: E731
+        zl = lambda: torch.zeros(n, dtype=torch.long, device=dev)  # noqa: E731
+        zb = lambda: torch.zeros(n, dtype=torch.bool, device=dev)  # noqa: E731
         self.actions, self.last_actions = z(n, 12), z(n, 12)
         self.last_joint_vel, self.last_torques = z(n, 12), z(n, 12)
         self._targets = z(n, 12)
         self.v_cmd = z(n)
-        self.goal_idx = torch.zeros(n, dtype=torch.long, device=self.device)
+        self.goal_idx = zl()
         self.env_goals = z(n, self.num_goals, 2)
         self.env_spawn = z(n, 3)
         self.max_x = z(n)
         self.ep_return = z(n)
-        self._rew, self._spawn_yaw, self._rand_v, self._rand_level = z(n), z(n), z(n), torch.zeros_like(ids)
-        self._rand_col, self._rand_switch = torch.zeros_like(ids), z(n)
-        self._dones = torch.zeros(n, dtype=torch.bool, device=self.device)
-        self._diverged = torch.zeros(n, dtype=torch.bool, device=self.device)
-        self._terminated, self._time_out, self._obs_mask = (torch.zeros_like(self._dones) for _ in range(3))
-        # parked robots (module docstring) and the per-tile-type logs
+        self._episode_length = zl()
+        self._rew = z(n)
+        self._dones, self._terminated, self._time_out, self._diverged, self._obs_mask = (zb() for _ in range(5))
+        self._rand_v, self._spawn_yaw, self._rand_level, self._rand_col, self._rand_switch = z(n), z(n), zl(), zl(), z(n)
         pk = ec.parked
         self._park_steps = int(round(float(pk.seconds) / self.dt))
         self._park_progress = float(pk.min_progress)
-        self._progress_x, self._progress_step = z(n), torch.zeros(n, dtype=torch.long, device=self.device)
-        self._parked = torch.zeros(n, dtype=torch.bool, device=self.device)
-        self.log_types = [t for t in T.TILE_TYPES if (ter.tile_type == T.TYPE_ID[t]).any()]
-        self._type_ids = torch.tensor([T.TYPE_ID[t] for t in self.log_types], device=self.device)
-        per_type = [f"{g}/{t}" for g in ("level", "parked") for t in self.log_types]   # the order _end_episodes logs
+        self._progress_x, self._progress_step, self._parked = z(n), zl(), zb()
+        per_type = [f"{g}/{t}" for g in ("level", "parked") for t in self.log_types]   # the order end_episodes logs
         self.LOG_PER_STEP_KEYS = type(self).LOG_PER_STEP_KEYS + tuple(per_type)
         self._log_keys = (["rew_" + k for k in self.episode_sums]
                           + ["terrain_level", "goal_fraction", "fell", "diverged", "parked_end", "episodes_done",
                              "parked"] + per_type)
-        self._log_vec = z(len(self._log_keys))                               # this step's log means
+        self._log_vec = z(len(self._log_keys))
         H = int(ec.observations.history_len)
         self.history = z(n, H, O.PROPRIO_DIM)
-        stat_keys = STAT_KEYS + tuple("rew_" + k for k in self.episode_sums)   # + each reward term per second
+        stat_keys = E.STAT_KEYS + tuple("rew_" + k for k in self.episode_sums)   # + each reward term per second
         self._stats_first = {k: z(n) for k in stat_keys}
         self._stats_sum = {k: z(n) for k in stat_keys}
-        self._stats_count = torch.zeros(n, dtype=torch.long, device=self.device)
+        self._stats_count = zl()
+        policy = O.PROPRIO_DIM + len(self.scan_points) + H * O.PROPRIO_DIM
+        privileged = O.EXPLICIT_PRIV_DIM + O.PRIV_DIM
+        self._obs = {"policy": z(n, policy), "privileged": z(n, privileged), "critic": z(n, policy + privileged)}
         self.extras = {}
+        self.common_step_counter = 0
+        self._scheduled_morphology = None
         self._graphs = {}
-        self._use_graphs = self.device.type == "cuda" and bool(ec.cuda_graph)
+        self._use_graphs = dev.type == "cuda" and bool(ec.cuda_graph)
         self._boxes_in_graph = self.box_terrain and bool(ec.terrain.boxes_in_graph)
         # The resets of a step as one more graph, so the step has no host sync. Dynamics DR drawn at every reset needs
         # the reset worlds' indices, so it keeps the eager path.
         self._reset_in_graph = _switch(ec.reset_in_graph, self._use_graphs, "env.reset_in_graph") and \
-            not bool(self._dr.physical.resample_on_reset)
-        self._obs = self._obs_fn()                                           # allocates the obs buffers
-        self.reset()
+            not bool(self.dr_cfg.physical.resample_on_reset)
 
     # ----------------------------------------------------------------------------------------------------------------
     # properties used by training / evaluation
@@ -272,7 +385,7 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
         ``stand_height``) above the terrain."""
         xy = self.tile_spawn[self.terrain_levels, self.terrain_cols]
         h = self.sim.stand_height if stand_height is None else stand_height
-        z = self.sampler.heights(xy) + h + float(self._env.spawn.height_margin)
+        z = self.sampler.heights(xy) + h + float(self.env_cfg.spawn.height_margin)
         return torch.cat([xy, z[:, None]], dim=-1)
 
     def _terrain_boxes(self, ids):
@@ -309,7 +422,7 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
         return lo + (hi - lo) * torch.rand(*shape, device=self.device, generator=self._gen)
 
     def _apply_dynamics_dr(self, ids):
-        p, k = self._dr.physical, len(ids)
+        p, k = self.dr_cfg.physical, len(ids)
         self.sim.set_dynamics(ids, friction=self._uniform(p.friction, k), added_mass=self._uniform(p.added_mass, k),
                               com_offset=self._uniform(p.com_offset, k, 3),
                               motor_strength=self._uniform(p.motor_strength, k, 12))
@@ -364,9 +477,6 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
         return {"terrain_levels": self.terrain_levels.cpu().clone(), "terrain_cols": self.terrain_cols.cpu().clone(),
                 "common_step_counter": int(self.common_step_counter), "tile_type": self.tile_type.cpu().clone()}
 
-    # dynamics that dr.physical.resample_on_reset redraws at resets
-    SNAPSHOT_DYNAMICS = ("friction", "added_mass", "com_offset", "motor_strength")
-
     def snapshot(self) -> dict:
         """What an evaluation changes and the next one must not inherit: every robot's tile, the push counter, the
         env's random generator (commands, pushes, spawn yaw) and the robots' dynamics. ``restore`` puts it back, so
@@ -405,11 +515,32 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
 
     def _reset_mask(self, mask):
         self._draw_reset_randoms()
-        self._begin_episodes(mask)
+        E.begin_episodes(self, mask)
         self._sim_reset(mask, mask.nonzero(as_tuple=False).squeeze(-1))
         self._obs_mask.copy_(mask)
         self._run("obs", self._obs_fn)
         return self.get_observations()
+
+    def reset_eval_stats(self) -> None:
+        """Start counting completed episodes again (episode_stats)."""
+        for d in (self._stats_first, self._stats_sum):
+            for v in d.values():
+                v.zero_()
+        self._stats_count.zero_()
+
+    def episode_stats(self, reduce: str = "first") -> dict:
+        """Per-env statistics of completed episodes since reset_eval_stats(): reduce="first" -> the first completed
+        episode, "mean" -> mean over completed episodes. Keys episodes.STAT_KEYS and rew_<term> (N,), and "episodes"
+        (N,) completed counts. Envs with no completed episode hold 0 (check "episodes")."""
+        cnt = self._stats_count
+        if reduce == "first":
+            out = {k: v.clone() for k, v in self._stats_first.items()}
+        elif reduce == "mean":
+            out = {k: v / cnt.clamp(min=1) for k, v in self._stats_sum.items()}
+        else:
+            raise ValueError("reduce must be 'first' or 'mean'")
+        out["episodes"] = cnt.clone()
+        return out
 
     def get_observations(self) -> TensorDict:
         return TensorDict({k: v.clone() for k, v in self._obs.items()}, batch_size=[self.num_envs],
@@ -437,11 +568,11 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
             log = {}
             if ids.numel() > 0:
                 self._sim_reset(self._dones, ids)
-                if bool(self._dr.physical.resample_on_reset):
+                if bool(self.dr_cfg.physical.resample_on_reset):
                     self._apply_dynamics_dr(ids)
                 log = self._step_log()
         if self.push_interval and self.common_step_counter % self.push_interval == 0:
-            mv = float(self._dr.push.max_vel)
+            mv = float(self.dr_cfg.push.max_vel)
             self.sim.push(None, self._uniform((-mv, mv), self.num_envs, 2))
         self._obs_mask.copy_(self._dones)
         self._run("obs", self._obs_fn)
@@ -483,14 +614,14 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
         if self._yaw_range > 0:
             torch.rand(self.num_envs, out=self._spawn_yaw, generator=self._gen)
             self._spawn_yaw.mul_(2 * self._yaw_range).sub_(self._yaw_range)
-        if self.curriculum and str(self._env.curriculum.top) == "random":
+        if self.curriculum and str(self.env_cfg.curriculum.top) == "random":
             self._rand_level.random_(0, self.terrain.num_rows, generator=self._gen)
-        if self.curriculum and float(self._env.curriculum.change_column) > 0:
+        if self.curriculum and float(self.env_cfg.curriculum.change_column) > 0:
             self._rand_col.random_(0, self.terrain.num_cols, generator=self._gen)
             torch.rand(self.num_envs, out=self._rand_switch, generator=self._gen)
 
     def _place_at_spawn(self, mask):
-        """QuadrupedSim.reset_where of the worlds in mask (N,), at their spawn points (set by _begin_episodes)."""
+        """QuadrupedSim.reset_where of the worlds in mask (N,), at their spawn points (set by episodes.begin_episodes)."""
         self.sim.reset_where(mask, self.env_spawn, self._spawn_yaw, self.q0.expand(self.num_envs, -1))
 
     def _sim_reset(self, mask, ids):
@@ -510,12 +641,12 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
     def _post_physics(self):
         self._episode_length.add_(1)
         self._quarantine_diverged()
-        st = self._state()
-        self._update_goals(st)
-        rew, terms = self._rewards(st)
+        K.advance_goals(self)
+        st = K.read_state(self)
+        rew, terms = R.compute(self, st)
         rew = rew.masked_fill(self._diverged, 0.0)
         terms = {k: v.masked_fill(self._diverged, 0.0) for k, v in terms.items()}
-        terminated, time_out = self._terminations(st)
+        terminated, time_out = K.terminations(self, st)
         dones = terminated | time_out
         self._rew.copy_(rew)
         self._terminated.copy_(terminated)
@@ -524,10 +655,11 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
         self.ep_return.add_(rew)
         for k, v in terms.items():
             self.episode_sums[k].add_(v)
-        torch.maximum(self.max_x, st["pos"][:, 0], out=self.max_x)
+        torch.maximum(self.max_x, st.pos[:, 0], out=self.max_x)
         self._update_parked()
-        self._end_episodes(dones, terminated, st)
-        self._begin_episodes(dones)
+        E.end_episodes(self, dones, terminated)
+        E.update_curriculum(self, dones, st)
+        E.begin_episodes(self, dones)
 
     def _update_parked(self) -> None:
         """Parked = no env.parked.min_progress of new farthest x for env.parked.seconds, waypoints remaining."""
@@ -547,45 +679,30 @@ class ParkourEnv(TaskTerms, EpisodeBook, VecEnv):
         ok = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
         for f in fields:
             ok &= torch.isfinite(f.reshape(self.num_envs, -1)).all(-1)
-        ok &= s.base_lin_vel.norm(dim=-1) < float(self._env.termination.max_base_speed)
+        ok &= s.base_lin_vel.norm(dim=-1) < float(self.env_cfg.termination.max_base_speed)
         torch.logical_not(ok, out=self._diverged)
         for f in fields:
             f.masked_fill_(self._diverged.view(-1, *([1] * (f.dim() - 1))), 0.0)
         s.base_quat[:, 3].masked_fill_(self._diverged, 1.0)
 
-    def _state(self) -> dict:
-        s = self.sim
-        quat = s.base_quat.clone()
-        roll, pitch, yaw = O.euler_xyz(quat)
-        lin_w = s.base_lin_vel.clone()
-        fc = s.foot_contact_force.clone()
-        return dict(pos=s.base_pos.clone(), quat=quat, roll=roll, pitch=pitch, yaw=yaw, lin_vel_w=lin_w,
-                    lin_vel_b=O.quat_rotate_inverse(quat, lin_w),
-                    ang_vel_b=O.quat_rotate_inverse(quat, s.base_ang_vel),
-                    gravity_b=O.projected_gravity(quat), foot_force=fc,
-                    contact=fc.norm(dim=-1) > float(self._env.observations.contact_threshold))
-
     # ----------------------------------------------------------------------------------------------------------------
     # phase 2 (static shapes): observations, after the resets
     def _obs_fn(self) -> dict:
-        oc = self._env.observations
-        st = self._state()
-        self._goal_yaws(st)
+        oc = self.env_cfg.observations
+        st = K.read_state(self)
         sc = oc.scales
-        x = O.proprio(st["ang_vel_b"], st["roll"], st["pitch"], R.wrap_angle(st["yaw"] - st["target_yaw"]),
-                      R.wrap_angle(st["yaw"] - st["next_target_yaw"]), self.v_cmd, self.sim.joint_pos, self.q0,
-                      self.sim.joint_vel, self.actions, st["contact"], sc)
-        hs = self.sampler.scan(st["pos"], st["yaw"], self.scan_points)
-        m = O.height_scan(st["pos"][:, 2], hs, float(self._env.scan.offset), float(self._env.scan.clip))
+        x = O.proprio(st.ang_vel_b, st.roll, st.pitch, R.wrap_angle(st.yaw - st.target_yaw),
+                      R.wrap_angle(st.yaw - st.next_target_yaw), self.v_cmd, self.sim.joint_pos, self.q0,
+                      self.sim.joint_vel, self.actions, st.contact, sc)
+        hs = self.sampler.scan(st.pos, st.yaw, self.scan_points)
+        m = O.height_scan(st.pos[:, 2], hs, float(self.env_cfg.scan.offset), float(self.env_cfg.scan.clip))
         self.history.copy_(O.push_history(self.history, x, self._obs_mask, bool(oc.zero_yaw_in_history)))
         policy = torch.cat([x, m, self.history.flatten(1)], dim=-1)
         s = self.sim
-        e_exp = O.explicit_privileged(st["lin_vel_b"], sc)
+        e_exp = O.explicit_privileged(st.lin_vel_b, sc)
         e = O.privileged(s.added_mass, s.com_offset, s.xi, s.friction, s.motor_strength, sc)
         privileged = torch.cat([e_exp, e], dim=-1)
         critic = torch.cat([policy, privileged], dim=-1)
-        if not hasattr(self, "_obs"):
-            return {"policy": policy, "privileged": privileged, "critic": critic}
         self._obs["policy"].copy_(policy)
         self._obs["privileged"].copy_(privileged)
         self._obs["critic"].copy_(critic)

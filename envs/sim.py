@@ -89,6 +89,9 @@ class QuadrupedSim:
             self.model, self.layout = build_model(c, n, self.wp_device, heights, resolution, origin_xy,
                                                   terrain_boxes=n_boxes, plane_height=plane_height)
             lay = self.layout
+            # (N, S) global shape index of every world's terrain boxes (S = 0 without them)
+            self._terrain_shapes = torch.as_tensor(per_world_shapes(lay, n, lay.terrain_boxes),
+                                                   dtype=torch.long, device=self.device).view(n, n_boxes)
             write_morphology(self.model, lay, xi, np.arange(n))
             if n_boxes:
                 self._write_terrain_boxes(torch.arange(n), *terrain_boxes)
@@ -125,10 +128,13 @@ class QuadrupedSim:
             if spawn_pos is None:
                 spawn_pos = np.zeros((n, 3))
                 spawn_pos[:, 2] = height + float(c.spawn_clearance)
-            ids = torch.arange(n, device=self.device)
-            self.reset(ids, torch.as_tensor(spawn_pos, dtype=torch.float32, device=self.device),
-                       torch.zeros(n, device=self.device),
-                       self.default_joint_pos.expand(n, -1))
+            # the initial placement, restored after the graph capture's warm-up steps
+            self._init_pos = torch.as_tensor(spawn_pos, dtype=torch.float32, device=self.device).reshape(n, 3)
+            self._init_yaw = torch.zeros(n, device=self.device)
+            self._init_q = self.default_joint_pos.expand(n, -1).clone()
+            self._init_pitch = self.stand_pitch.clone()
+            self.reset(torch.arange(n, device=self.device), self._init_pos.clone(), self._init_yaw.clone(),
+                       self._init_q.clone(), self._init_pitch.clone())
             self._graph = None
             if bool(c.graph):
                 self._capture()
@@ -169,8 +175,9 @@ class QuadrupedSim:
         self.joint_pos, self.joint_vel = t(self._joint_pos), t(self._joint_vel)
         self.foot_pos = t(self._foot_pos)
         self.foot_contact_force = t(self.sensor.total_force).view(n, 4, 3)
-        if self.body_sensor is not None:  # (N, 9, 3) world frame, rows BODY_CONTACT_NAMES
-            self.body_contact_force = t(self.body_sensor.total_force).view(n, len(lay.body_colliders), 3)
+        # (N, 9, 3) world frame, rows BODY_CONTACT_NAMES; None without sim.body_contact_sensor
+        self.body_contact_force = (t(self.body_sensor.total_force).view(n, len(lay.body_colliders), 3)
+                                   if self.body_sensor is not None else None)
         self._mask_t = t(self._reset_mask)
         self._q_index_t = torch.as_tensor(lay.q_index, device=self.device)
         self.default_joint_pos = torch.as_tensor(tpl.default_joint_pos, dtype=torch.float32, device=self.device)
@@ -274,9 +281,6 @@ class QuadrupedSim:
         base_pitch (N,) (default ``stand_pitch``) of which only those rows are read. No host sync and no
         shape that depends on the mask, so a CUDA graph can record it (env.reset_in_graph)."""
         base_pitch = self.stand_pitch if base_pitch is None else base_pitch
-        if not hasattr(self, "_init_pos"):  # the initial placement, restored after graph capture
-            self._init_pos, self._init_yaw = base_pos.clone(), base_yaw.clone()
-            self._init_q, self._init_pitch = joint_pos.clone(), base_pitch.clone()
         jq, jqd, m = self._jq(), self._jqd(), mask[:, None]
         jq[:, 0:3] = torch.where(m, base_pos, jq[:, 0:3])
         jq[:, 3:7] = torch.where(m, base_quat_xyzw(base_yaw, base_pitch), jq[:, 3:7])
@@ -326,10 +330,6 @@ class QuadrupedSim:
     def _write_terrain_boxes(self, ids, centre, half) -> None:
         """Newton's pose and size of the boxes of worlds ``ids``; the solver picks them up at construction or on
         notify_model_changed."""
-        if not hasattr(self, "_terrain_shapes"):  # (N, S) global shape index of every world's boxes
-            self._terrain_shapes = torch.as_tensor(
-                per_world_shapes(self.layout, self.num_envs, self.layout.terrain_boxes),
-                device=self.device).view(self.num_envs, -1)
         idx = self._terrain_shapes[torch.as_tensor(ids, device=self.device, dtype=torch.long)].reshape(-1)
         tf = torch.zeros(len(idx), 7, device=self.device)
         tf[:, :3] = torch.as_tensor(centre, dtype=torch.float32, device=self.device).reshape(-1, 3)

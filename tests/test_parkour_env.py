@@ -12,7 +12,8 @@ from tests.conf import group
 from envs import morphology as M
 from envs import observations as O
 from envs import rewards as R
-from envs.parkour_env import STAT_KEYS, ParkourEnv, _switch, assign_tiles, initial_xi, temporal_xi
+from envs.episodes import STAT_KEYS, episode_values
+from envs.parkour_env import ParkourEnv, _switch, assign_tiles, initial_xi, temporal_xi
 
 N = 6
 
@@ -198,7 +199,7 @@ def test_an_obstacle_is_cleared_once_the_hind_hips_are_past_its_far_edge(env):
         cleared = []
         for x in (edge + 0.5 * env.clear_behind, edge + env.clear_behind + 0.01):
             env.max_x[0] = x
-            cleared.append(float(env._episode_values(torch.zeros(N, dtype=torch.bool))["obstacles_cleared"][0]))
+            cleared.append(float(episode_values(env, torch.zeros(N, dtype=torch.bool))["obstacles_cleared"][0]))
     finally:
         env.max_x.copy_(saved)
     assert env.clear_behind > 0.1 and cleared == [0.0, 1.0]
@@ -477,3 +478,22 @@ def test_a_scheduled_morphology_switches_at_the_end_of_the_next_step_as_a_time_o
     _, _, dones, extras = env.step(torch.zeros(N, env.num_actions))
     assert not bool(extras["time_outs"].all()) and len(seconds) == 1  # once only
     env.set_morphology(before)
+
+
+def test_every_attribute_is_declared_and_set_at_construction(env):
+    """The env's state is what its class body declares, all of it set by __init__: stepping, resets, morphology
+    changes, curriculum state and snapshots create no attribute (of the env or of its simulator) later."""
+    declared = set(ParkourEnv.__annotations__)
+    assert set(vars(env)) == declared
+    sim_attrs = set(vars(env.sim))
+    xi = env.xi.clone()
+    env.step(torch.zeros(N, env.num_actions))
+    env.set_morphology(xi)
+    env.restore(env.snapshot())
+    env.load_curriculum_state(env.curriculum_state())
+    env.resample_morphology([0])
+    env.episode_length_buf[:] = env.max_episode_length - 1         # every episode ends: bookkeeping of all of them
+    env.step(torch.zeros(N, env.num_actions))
+    env.sim.set_terrain_boxes([1], *env._terrain_boxes(torch.tensor([1])))
+    assert set(vars(env)) == declared and set(vars(env.sim)) == sim_attrs
+    env.set_morphology(xi)

@@ -7,6 +7,8 @@ change, and a checkpoint trained on another actor input loading under today's de
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import pytest
 import torch
 from omegaconf import OmegaConf
@@ -14,6 +16,7 @@ from omegaconf import OmegaConf
 from envs import rewards as R
 from envs import terrain as T
 from envs.parkour_env import ParkourEnv
+from envs.task_terms import read_state
 from parkour import jobs
 from tests.conf import group
 from tests.test_parkour_env import compose
@@ -25,8 +28,10 @@ def test_goal_tracking_normalized_divides_by_the_command():
     v = torch.tensor([[0.4, 0.0, 0.0], [1.0, 0.0, 0.0], [-0.2, 0.0, 0.0]])
     xy, goal = torch.zeros(3, 2), torch.tensor([[1.0, 0.0]] * 3)
     cmd = torch.tensor([0.8, 0.5, 0.5])
-    assert torch.allclose(R.goal_tracking(v, xy, goal, cmd), torch.tensor([0.4, 0.5, -0.2]))
-    assert torch.allclose(R.goal_tracking(v, xy, goal, cmd, normalized=True), torch.tensor([0.5, 1.0, -0.4]))
+    state = SimpleNamespace(lin_vel_w=v, pos=xy, goal_xy=goal)
+    for normalized, expected in ((False, [0.4, 0.5, -0.2]), (True, [0.5, 1.0, -0.4])):
+        env = SimpleNamespace(v_cmd=cmd, reward_cfg=SimpleNamespace(goal_tracking_normalized=normalized))
+        assert torch.allclose(R.goal_tracking(env, state), torch.tensor(expected))
 
 
 def test_reward_recipes():
@@ -64,10 +69,7 @@ def test_obstacle_tile_scale_scales_terms_off_the_flat_tiles(pair):
     a = torch.randn(N, 12) * 0.5
     for e in pair:
         e.step(a)
-    sts = [e._state() for e in pair]
-    for e, st in zip(pair, sts):
-        e._goal_yaws(st)
-    ws, wp = (e._rewards(st)[1] for e, st in zip(pair, sts))
+    ws, wp = (R.compute(e, read_state(e))[1] for e in pair)
     assert (wp["orientation"][~flat] != 0).all()                             # every robot tilts a little
     assert (ws["orientation"][~flat] == 0).all()
     assert torch.allclose(ws["orientation"][flat], wp["orientation"][flat])

@@ -1,11 +1,11 @@
 """Each reward term against a hand computation on constructed states (numbers worked out by hand in the comments)."""
 
 import math
+from pathlib import Path
+from types import SimpleNamespace as ns
 
 import pytest
 import torch
-
-from pathlib import Path
 
 from tests.conf import group
 from envs import observations as O
@@ -18,40 +18,60 @@ def t(*rows):
     return torch.tensor(rows, dtype=torch.float32)
 
 
+def env(**fields):
+    """A stand-in for the env a term reads (only the attributes it reads), with the default reward recipe's
+    settings (conf/env/rewards/) as reward_cfg."""
+    rewards = group("env/default").rewards
+    settings = {k: rewards[k] for k in ("goal_tracking_normalized", "clearance_above_level", "collision_threshold",
+                                        "stumble_ratio")}
+    return ns(**{"reward_cfg": ns(**{**settings, **fields.pop("reward_cfg", {})}), **fields})
+
+
+def st(**fields):
+    """A stand-in for the step's state (envs.task_terms.StepState): only the fields a term reads."""
+    return ns(**fields)
+
+
 def test_goal_tracking_projects_and_caps():
     # goal straight ahead along +x: v = (0.5, 0.3) -> <v, d> = 0.5 < cmd 0.8
     # goal along +y, v = (0.5, 1.0) -> 1.0 capped at cmd 0.6 ; goal behind (-x), v = (0.4, 0) -> -0.4
     v = t([0.5, 0.3, 0.1], [0.5, 1.0, 0.0], [0.4, 0.0, 0.0])
     x = t([1.0, 1.0], [0.0, 0.0], [2.0, 0.0])
     p = t([3.0, 1.0], [0.0, 5.0], [0.0, 0.0])
-    r = R.goal_tracking(v, x, p, t(0.8, 0.6, 0.5))
+    plain = {"goal_tracking_normalized": False}
+    r = R.goal_tracking(env(v_cmd=t(0.8, 0.6, 0.5), reward_cfg=plain), st(lin_vel_w=v, pos=x, goal_xy=p))
     assert torch.allclose(r, t(0.5, 0.6, -0.4))
     # diagonal goal: d = (1,1)/sqrt2, v = (1, 0) -> 1/sqrt2
-    assert R.goal_tracking(t([1.0, 0.0, 0.0]), t([0.0, 0.0]), t([2.0, 2.0]), t(5.0)).item() == pytest.approx(
-        1 / math.sqrt(2), rel=1e-6)
+    assert R.goal_tracking(env(v_cmd=t(5.0), reward_cfg=plain),
+                           st(lin_vel_w=t([1.0, 0.0, 0.0]), pos=t([0.0, 0.0]), goal_xy=t([2.0, 2.0]))).item() == \
+        pytest.approx(1 / math.sqrt(2), rel=1e-6)
 
 
 def test_clearance_counts_feet_in_contact_on_edges():
     contact = torch.tensor([[True, True, False, True], [False, False, False, False]])
     edge = torch.tensor([[True, False, True, True], [True, True, True, True]])
-    assert torch.equal(R.clearance(contact, edge), t(2.0, 0.0))
+    e = env(sampler=ns(on_edge=lambda xy: edge), sim=ns(foot_pos=torch.zeros(2, 4, 3)),
+            terrain_levels=torch.tensor([4, 4]))                       # above clearance_above_level = 3
+    assert torch.equal(R.clearance(e, st(contact=contact)), t(2.0, 0.0))
+    e.terrain_levels = torch.tensor([3, 4])                            # EP: off on the first levels
+    assert torch.equal(R.clearance(e, st(contact=contact)), t(0.0, 0.0))
 
 
 def test_yaw_tracking_wraps():
     # error 0.5 -> exp(-0.5); yaw 3.0 vs target -3.0: error wraps to 2pi - 6 = 0.2832
-    r = R.yaw_tracking(t(0.0, 3.0), t(0.5, -3.0))
+    r = R.yaw_tracking(env(), st(yaw=t(0.0, 3.0), target_yaw=t(0.5, -3.0)))
     assert torch.allclose(r, t(math.exp(-0.5), math.exp(-(2 * math.pi - 6.0))), atol=1e-6)
 
 
 def test_velocity_terms():
-    assert torch.allclose(R.lin_vel_z(t([1.0, 2.0, -0.5])), t(0.25))
-    assert torch.allclose(R.ang_vel_xy(t([1.0, -2.0, 7.0])), t(5.0))
+    assert torch.allclose(R.lin_vel_z(env(), st(lin_vel_b=t([1.0, 2.0, -0.5]))), t(0.25))
+    assert torch.allclose(R.ang_vel_xy(env(), st(ang_vel_b=t([1.0, -2.0, 7.0]))), t(5.0))
 
 
 def test_action_rate_is_a_norm():
     a, b = torch.zeros(1, 12), torch.zeros(1, 12)
     a[0, 0], a[0, 5] = 3.0, 4.0
-    assert torch.allclose(R.action_rate(a, b), t(5.0))
+    assert torch.allclose(R.action_rate(env(actions=a, last_actions=b), st()), t(5.0))
 
 
 def test_joint_terms():
@@ -59,19 +79,22 @@ def test_joint_terms():
     q = torch.zeros(1, 12)
     q[0, 0], q[0, 1], q[0, 3] = 0.2, 1.0, -0.3      # hips are 0, 3, 6, 9
     hips = torch.tensor([0, 3, 6, 9])
-    assert R.hip_position(q, q0, hips).item() == pytest.approx(0.04 + 0.09)
-    assert R.joint_cosmetic(q, q0).item() == pytest.approx(0.04 + 1.0 + 0.09)
+    e = env(sim=ns(joint_pos=q), q0=q0, hip_idx=hips)
+    assert R.hip_position(e, st()).item() == pytest.approx(0.04 + 0.09)
+    assert R.joint_cosmetic(e, st()).item() == pytest.approx(0.04 + 1.0 + 0.09)
     qd, qd_prev = torch.zeros(1, 12), torch.zeros(1, 12)
     qd[0, 2] = 0.1                                    # (0.1 / 0.02)^2 = 25
-    assert R.joint_acceleration(qd, qd_prev, 0.02).item() == pytest.approx(25.0)
+    assert R.joint_acceleration(env(sim=ns(joint_vel=qd), last_joint_vel=qd_prev, dt=0.02), st()).item() == \
+        pytest.approx(25.0)
 
 
 def test_torque_terms():
     tau, prev = torch.zeros(1, 12), torch.zeros(1, 12)
     tau[0, :2] = torch.tensor([3.0, -4.0])
     prev[0, 0] = 1.0
-    assert R.torque_penalty(tau).item() == pytest.approx(25.0)
-    assert R.torque_change(tau, prev).item() == pytest.approx(4.0 + 16.0)
+    e = env(sim=ns(torques=tau), last_torques=prev)
+    assert R.torque_penalty(e, st()).item() == pytest.approx(25.0)
+    assert R.torque_change(e, st()).item() == pytest.approx(4.0 + 16.0)
 
 
 def test_orientation_from_quaternion():
@@ -80,7 +103,7 @@ def test_orientation_from_quaternion():
     rolled = t([math.sin(0.15), 0.0, 0.0, math.cos(0.15)])
     g = O.projected_gravity(torch.cat([up, rolled]))
     assert torch.allclose(g[1], t(0.0, -math.sin(0.3), -math.cos(0.3)), atol=1e-6)
-    assert torch.allclose(R.orientation(g), t(0.0, math.sin(0.3) ** 2), atol=1e-6)
+    assert torch.allclose(R.orientation(env(), st(gravity_b=g)), t(0.0, math.sin(0.3) ** 2), atol=1e-6)
     roll, pitch, yaw = O.euler_xyz(rolled)
     assert roll.item() == pytest.approx(0.3, abs=1e-6) and abs(pitch.item()) < 1e-6
 
@@ -90,11 +113,12 @@ def test_collision_and_stumble():
     f[0, 0] = torch.tensor([0.0, 0.0, 0.05])          # below 0.1 N
     f[0, 1] = torch.tensor([0.2, 0.0, 0.0])
     f[1, :, 2] = 1.0
-    assert torch.equal(R.collision(f, 0.1), t(1.0, 3.0))
+    assert torch.equal(R.collision(env(sim=ns(body_contact_force=f), reward_cfg={"collision_threshold": 0.1}), st()),
+                       t(1.0, 3.0))
     feet = torch.zeros(2, 4, 3)
     feet[0, 2] = torch.tensor([5.0, 0.0, 1.0])        # 5 > 4 * 1: stumble
     feet[1, 1] = torch.tensor([3.0, 0.0, 1.0])        # 3 < 4: no
-    assert torch.equal(R.feet_stumble(feet, 4.0), t(1.0, 0.0))
+    assert torch.equal(R.feet_stumble(env(reward_cfg={"stumble_ratio": 4.0}), st(foot_force=feet)), t(1.0, 0.0))
 
 
 def test_weights_times_dt_and_positive_clip():
