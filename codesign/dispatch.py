@@ -113,16 +113,17 @@ def slurm_parameters(slurm_cfg: dict) -> dict:
 
 
 class SubmititDispatch:
-    """fitness(xi, trial_dir) -> dict that runs ``inner(xi, trial_dir)`` as one submitit job and waits for it."""
+    """fitness(xi, trial_dir) -> dict that runs ``inner(xi, trial_dir)`` as one submitit job and waits for it.
+    The settings are codesign.dispatcher's (build_dispatch); ``gpus`` None: every GPU torch sees."""
 
-    def __init__(self, inner: Callable, mode: str, *, timeout_min: float = 120.0, gpus=None, gpus_per_job: int = 0,
-                 slurm: dict | None = None, results_timeout_s: float = 15.0, poll_s: float = 1.0):
+    def __init__(self, inner: Callable, mode: str, *, timeout_min: float, gpus, gpus_per_job: int, slurm: dict,
+                 results_timeout_s: float, poll_s: float):
         if mode not in MODES or mode == "local":
             raise CodesignError(f"SubmititDispatch mode must be one of {MODES[1:]}, got {mode!r}")
         self.inner, self.mode = inner, mode
         self.timeout_min = float(timeout_min)
         self.gpus_per_job = int(gpus_per_job)
-        self.slurm = dict(slurm or {})
+        self.slurm = dict(slurm)
         self.results_timeout_s = float(results_timeout_s)  # wait for a result file after the job ended (slow NFS)
         self.poll_s = float(poll_s)
         self.pool = None
@@ -294,7 +295,7 @@ def build_dispatch(cfg, inner: Callable) -> SubmititDispatch | None:
     from omegaconf import OmegaConf
 
     d = OmegaConf.to_container(cd.dispatcher, resolve=True)
-    gpj = int((d["gpus_per_job"] if mode != "slurm" else d["slurm"]["gpus_per_job"]) or 0)
+    gpj = int(d["gpus_per_job"] if mode != "slurm" else d["slurm"]["gpus_per_job"])
     check_device(cfg, mode, gpj)
     timeout_min = d["timeout_min"]
     if cd.candidate_timeout_s:

@@ -167,7 +167,7 @@ def run_heatmap(cfg: DictConfig, fitness: Callable | None = None, log: Callable[
     with TrialRecord(out_dir, meta, resume=bool(cfg.resume), identity_keys=IDENTITY) as record:
         log(f"[heatmap] {n_cells} cells, task={meta['task']} policy={checkpoint} "
             f"({'fine-tuned per cell' if finetune else 'as is'}) -> {out_dir}")
-        settings = LoopSettings(n_trials=n_cells, n_init=n_cells, q=workers, workers=workers,
+        settings = LoopSettings(n_trials=n_cells, n_init=n_cells, q=workers, workers=workers, seed=int(cfg.seed),
                                 max_consecutive_failures=int(hm.max_consecutive_failures),
                                 retry_failed=bool(hm.retry_failed))
         GridLoop(record, space, fitness, settings, values=values, log=log).run()

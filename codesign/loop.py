@@ -35,16 +35,23 @@ class TrialInterrupted(KeyboardInterrupt):
     and stops the run as Ctrl-C does."""
 
 
+# Fewer successful trials than this: keep drawing Sobol points instead of fitting a GP (two points are the fewest a
+# GP's lengthscales and noise can be fitted to at all).
+MIN_DONE_FOR_BO = 2
+
+
 @dataclass
 class LoopSettings:
-    n_trials: int = 30
-    n_init: int = 5
-    q: int = 1
-    workers: int = 1  # candidates of one batch evaluated concurrently (only useful with subprocess candidates)
-    seed: int = 0
-    min_done_for_bo: int = 2  # fewer successful trials than this: keep drawing Sobol points instead of fitting a GP
-    max_consecutive_failures: int = 0  # stop the run after this many failed trials in a row (0: never)
-    retry_failed: bool = False  # a resumed run first re-runs the trials that failed (same ξ, next attempt)
+    """How the loop runs: the keys of the same names of conf/codesign/default.yaml (codesign.*, seed), or for the
+    heatmap's grid loop heatmap.*."""
+
+    n_trials: int
+    n_init: int
+    q: int
+    workers: int  # candidates of one batch evaluated concurrently (only useful with subprocess candidates)
+    seed: int
+    max_consecutive_failures: int  # stop the run after this many failed trials in a row (0: never)
+    retry_failed: bool  # a resumed run first re-runs the trials that failed (same ξ, next attempt)
 
     def check(self) -> "LoopSettings":
         from codesign.space import CodesignError
@@ -164,7 +171,7 @@ class CodesignLoop:
         x, y, stderr = self._observations()
         remaining = self.s.n_trials - next_id
         n_done = sum(t["status"] == "done" for t in self.record.finished())
-        if next_id < self.s.n_init or n_done < self.s.min_done_for_bo:
+        if next_id < self.s.n_init or n_done < MIN_DONE_FOR_BO:
             k = min(self.s.q, remaining, max(self.s.n_init - next_id, 1))
             start = self._n_sobol_used()
             u = bo.sobol_points(start + k, self.space.dim, self.s.seed)[start:start + k]

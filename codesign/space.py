@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from envs.morphology import DEFAULT_BOUNDS, XI_NAMES, MorphologyError, validate_bounds, validate_xi
+from envs.morphology import XI_NAMES, MorphologyError, validate_bounds, validate_xi
 
 
 class CodesignError(ValueError):
@@ -24,9 +24,10 @@ class SearchSpace:
     names: tuple = XI_NAMES
 
     @classmethod
-    def from_bounds(cls, bounds, limits=DEFAULT_BOUNDS) -> "SearchSpace":
+    def from_bounds(cls, bounds, limits) -> "SearchSpace":
         """Bounds must be valid for the template *and* inside the range the generalist was pre-trained on
-        (``limits``, the paper's U(0.6, 1.4)): outside it the ξ-conditioned policy would be extrapolating."""
+        (``limits``: codesign.limits, morphology.xi_range by default): outside it the ξ-conditioned policy would be
+        extrapolating."""
         try:
             lo, hi = validate_bounds(bounds)
         except MorphologyError as e:

@@ -21,8 +21,9 @@ runner:
   git_diff: false             # it would copy the same diff into every candidate's dir
 
 heatmap:
-  grid: [0.6, 1.4, 9]         # linspace(lo, hi, n) for both axes (paper: 0.6 ... 1.4, 81 cells)
-  limits: [0.6, 1.4]          # the grid must lie inside the generalist's pre-training range
+  # linspace(lo, hi, n) for both axes (paper: 0.6 ... 1.4, 81 cells)
+  grid: ['${morphology.xi_range[0]}', '${morphology.xi_range[1]}', 9]
+  limits: ${morphology.xi_range}  # the grid must lie inside the generalist's pre-training range
   finetune: false             # true: fine-tune the policy on each cell's ξ before evaluating it (Fig. 6(d))
   finetune_overrides: {}      # merged over this config for the per-cell fine-tunes only (e.g. {env: {num_envs: 4096}})
   candidate_mode: inprocess   # inprocess | subprocess (a crash then only fails that cell)

@@ -23,7 +23,8 @@ runner:
 
 offline:
   method: offline_pcodp       # offline_pcodp (TD3-BC) | eat (Decision Transformer)
-  grid: [0.6, 1.4, 9]         # the heatmap's grid: the typical morphologies are its two diagonals minus the centre
+  # the heatmap's grid [lo, hi, n]: the typical morphologies are its two diagonals minus the centre
+  grid: ['${morphology.xi_range[0]}', '${morphology.xi_range[1]}', 9]
   morphologies: null          # or an explicit list of ξ (overrides grid)
   expert_iterations: ${runner.max_iterations}
   collect_steps: 1000         # policy steps recorded per morphology (x env.num_envs transitions; 20 s = 1000 steps)

@@ -25,16 +25,15 @@ from pathlib import Path
 import numpy as np
 import yourdfpy
 
+from envs.config import compose
+
 LEGS = ("FL", "FR", "RL", "RR")
 XI_NAMES = ("front_thigh", "front_shank", "hind_thigh", "hind_shank")
 JOINTS_PER_LEG = ("hip", "thigh", "calf")
-DEFAULT_BOUNDS = (0.6, 1.4)
 # Scaling a link far outside this range breaks the template's geometry (feet inside the trunk, a shank longer than
 # the knee's range can fold): bounds from config must stay inside it.
 PHYSICAL_LIMITS = (0.3, 2.0)
 TEMPLATE_PATH = Path(__file__).resolve().parents[1] / "urdf_templates" / "quadruped.urdf"
-# Paper eq. (1) coefficients; see conf/morphology/default.yaml for the criterion behind them.
-DEFAULT_ETA = {"a": 0.0, "b": 0.3787, "c": 0.6213, "d": 0.0}
 
 
 class MorphologyError(ValueError):
@@ -121,15 +120,17 @@ def template(path: str | Path = TEMPLATE_PATH) -> Template:
     )
 
 
-def validate_xi(xi, bounds=DEFAULT_BOUNDS) -> np.ndarray:
-    """Return ξ as a float array of shape (4,), or raise MorphologyError naming the bounds."""
+def validate_xi(xi, bounds) -> np.ndarray:
+    """Return ξ as a float array of shape (4,), or raise MorphologyError naming the bounds (cfg.morphology.bounds,
+    or PHYSICAL_LIMITS for what the template can build)."""
     arr = _as_array(xi)
     if arr.shape != (len(XI_NAMES),):
         raise MorphologyError(f"ξ must be four numbers {XI_NAMES}, got {arr.size}")
     return validate_xi_batch(arr[None], bounds)[0]
 
 
-def validate_xi_batch(xi, bounds=DEFAULT_BOUNDS) -> np.ndarray:
+def validate_xi_batch(xi, bounds) -> np.ndarray:
+    """ξ of N robots as a float array (N, 4), each inside ``bounds``, or raise MorphologyError."""
     lo, hi = validate_bounds(bounds)
     arr = _as_array(xi)
     if arr.ndim != 2 or arr.shape[1] != len(XI_NAMES):
@@ -210,15 +211,16 @@ def foot_origin_z(xi, tpl: Template | None = None) -> np.ndarray:
     return -tpl.calf_length * leg_scales(xi)[1]
 
 
-def eta(scale, coeffs=None) -> np.ndarray:
-    """PD correction of paper eq. (1): η = a ξ³ + b ξ² + c ξ + d."""
-    c = {**DEFAULT_ETA, **(dict(coeffs) if coeffs else {})}
+def eta(scale, coeffs) -> np.ndarray:
+    """PD correction of paper eq. (1): η = a ξ³ + b ξ² + c ξ + d, coefficients {a, b, c, d} (cfg.morphology.eta)."""
+    c = dict(coeffs)
     s = np.asarray(scale, dtype=np.float64)
     return ((c["a"] * s + c["b"]) * s + c["c"]) * s + c["d"]
 
 
-def pd_gain_scale(xi, coeffs=None) -> np.ndarray:
-    """(…, 12) multiplier on Kp and Kd: 1 on hip abduction, η(ξ_thigh) on HipY (thigh), η(ξ_shank) on the knee."""
+def pd_gain_scale(xi, coeffs) -> np.ndarray:
+    """(…, 12) multiplier on Kp and Kd: 1 on hip abduction, η(ξ_thigh) on HipY (thigh), η(ξ_shank) on the knee;
+    ``coeffs``: η's {a, b, c, d} (cfg.morphology.eta)."""
     thigh, calf = leg_scales(xi)
     per_leg = np.stack([np.ones_like(thigh), eta(thigh, coeffs), eta(calf, coeffs)], axis=-1)
     return per_leg.reshape(*per_leg.shape[:-2], 12)
@@ -286,8 +288,8 @@ def xi_hash(xi, digits: int = 6) -> str:
     return hashlib.sha1(key.encode()).hexdigest()[:12]
 
 
-def scaled_urdf(xi, bounds=DEFAULT_BOUNDS, path: str | Path = TEMPLATE_PATH) -> yourdfpy.URDF:
-    """The template with every thigh and calf scaled per Table I."""
+def scaled_urdf(xi, bounds, path: str | Path = TEMPLATE_PATH) -> yourdfpy.URDF:
+    """The template with every thigh and calf scaled per Table I (ξ checked against ``bounds``)."""
     xi = validate_xi(xi, bounds)
     tpl = template(path)
     robot = copy.deepcopy(load_template(path).robot)
@@ -314,7 +316,7 @@ def scaled_urdf(xi, bounds=DEFAULT_BOUNDS, path: str | Path = TEMPLATE_PATH) -> 
     return yourdfpy.URDF(robot=robot, build_scene_graph=False, load_meshes=False)
 
 
-def write_urdf(xi, out: str | Path, bounds=DEFAULT_BOUNDS) -> Path:
+def write_urdf(xi, out: str | Path, bounds) -> Path:
     """Validate first, then write: a bad ξ never leaves a file behind."""
     urdf = scaled_urdf(xi, bounds)
     out = Path(out)
@@ -325,7 +327,7 @@ def write_urdf(xi, out: str | Path, bounds=DEFAULT_BOUNDS) -> Path:
     return out
 
 
-def cached_urdf(xi, cache_dir: str | Path, bounds=DEFAULT_BOUNDS) -> Path:
+def cached_urdf(xi, cache_dir: str | Path, bounds) -> Path:
     """One URDF per distinct morphology: ``<cache_dir>/quadruped_<hash>.urdf``, built on first use."""
     path = Path(cache_dir) / f"quadruped_{xi_hash(validate_xi(xi, bounds))}.urdf"
     return path if path.exists() else write_urdf(xi, path, bounds)
@@ -346,8 +348,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m envs.morphology", description="Write the URDF of one leg morphology ξ.")
     ap.add_argument("--xi", nargs="+", required=True, metavar="S", help="four scale factors: " + " ".join(XI_NAMES))
     ap.add_argument("--out", required=True, help="output URDF path")
-    ap.add_argument("--bounds", nargs=2, type=float, default=DEFAULT_BOUNDS, metavar=("LOW", "HIGH"))
+    ap.add_argument("--bounds", nargs=2, type=float, default=None, metavar=("LOW", "HIGH"),
+                    help="the range each scale factor must lie in (default: morphology.bounds of conf/)")
     args = ap.parse_args(argv)
+    if args.bounds is None:
+        args.bounds = [float(v) for v in compose("morphology/default").bounds]
     try:
         xi = validate_xi([float(v) for v in args.xi], args.bounds)
     except ValueError as err:  # float() of a non-number, or MorphologyError

@@ -68,12 +68,13 @@ def temporal_xi(dr_cfg) -> np.ndarray:
 
 
 def initial_xi(cfg, n: int, rng: np.random.Generator) -> np.ndarray:
-    bounds = morph.validate_bounds(cfg.morphology.bounds)
+    """(n, 4) legs of the robots at build: cfg.morphology.xi (checked by the job: parkour.job_config), else per
+    cfg.dr.mode."""
     if cfg.morphology.xi is not None:
-        return np.repeat(morph.validate_xi(list(cfg.morphology.xi), bounds)[None], n, axis=0)
+        return np.repeat(np.asarray(list(cfg.morphology.xi), dtype=np.float64)[None], n, axis=0)
     mode = str(cfg.dr.mode)
     if mode == "spatial":
-        return morph.sample_xi(rng, n, bounds)
+        return morph.sample_xi(rng, n, cfg.morphology.bounds)
     if mode == "none":
         return np.ones((n, 4))
     if mode == "temporal":
@@ -457,7 +458,7 @@ class ParkourEnv(VecEnv):
             torch.as_tensor(env_ids, device=self.device, dtype=torch.long).reshape(-1)
         xi = np.array(np.broadcast_to(np.asarray(xi.cpu() if torch.is_tensor(xi) else xi, dtype=np.float64),
                                       (len(ids), 4)))
-        xi = morph.validate_xi_batch(xi, morph.validate_bounds(self.cfg.morphology.bounds))
+        xi = morph.validate_xi_batch(xi, self.cfg.morphology.bounds)
         self.sim.set_morphology(xi, ids)
         mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
         mask[ids] = True
@@ -466,8 +467,7 @@ class ParkourEnv(VecEnv):
     def resample_morphology(self, env_ids=None) -> TensorDict:
         """Spatial-DR on request: new ξ ~ U(bounds) for worlds env_ids (default all), in place; returns obs."""
         k = self.num_envs if env_ids is None else len(torch.as_tensor(env_ids).reshape(-1))
-        bounds = morph.validate_bounds(self.cfg.morphology.bounds)
-        return self.set_morphology(morph.sample_xi(self._rng, k, bounds), env_ids)
+        return self.set_morphology(morph.sample_xi(self._rng, k, self.cfg.morphology.bounds), env_ids)
 
     def curriculum_state(self) -> dict:
         """What a resumed training run needs to continue the terrain curriculum where it stopped (every robot's

@@ -64,19 +64,21 @@ class QuadrupedSim:
     BODY_CONTACT_NAMES = ("trunk",) + tuple(f"{leg}_{part}" for leg in morph.LEGS for part in ("thigh", "calf"))
 
     def __init__(self, xi, *, cfg, device: str = "cpu", heights=None, resolution: float = 0.05,
-                 origin_xy=(0.0, 0.0), spawn_pos=None, stand_pose=None, eta=None, terrain_boxes=None,
+                 origin_xy=(0.0, 0.0), spawn_pos=None, stand_pose=None, eta, terrain_boxes=None,
                  plane_height: float = 0.0):
-        """stand_pose: (height (N,), pitch (N,)) of morphology.standing_pose(xi), if the caller already has it.
+        """xi (N, 4): the robots' legs, checked by the caller (ParkourEnv's config, its set_morphology).
+        eta: the PD correction's coefficients {a, b, c, d} of paper eq. (1) (cfg.morphology.eta).
+        stand_pose: (height (N,), pitch (N,)) of morphology.standing_pose(xi), if the caller already has it.
         terrain_boxes: (centre, half extents), each (N, S, 3): every world gets S static boxes of its own instead of
         the shared ``heights`` (which must then be None), over a ground plane at ``plane_height``."""
         self.cfg = cfg if isinstance(cfg, DictConfig) else OmegaConf.create(dict(cfg))
         c = self.cfg
-        xi = morph.validate_xi_batch(xi, morph.PHYSICAL_LIMITS)
+        xi = np.asarray(xi, dtype=np.float64)
         self.num_envs = n = len(xi)
         self.dt, self.substeps = float(c.dt), int(c.substeps)
         self.policy_dt = self.dt * self.substeps
         self.kp, self.kd = float(c.kp), float(c.kd)
-        self.eta = dict(eta) if eta is not None else None  # PD correction coefficients {a, b, c, d} of paper eq. (1)
+        self.eta = dict(eta)
         warp_runtime.ensure_configured()  # the kernel cache and Warp's output, before Warp initializes
         self.wp_device = wp.get_device(device)
         self.device = torch.device(wp.device_to_torch(self.wp_device))
@@ -305,17 +307,17 @@ class QuadrupedSim:
         return torch.as_tensor(env_ids, device=self.device, dtype=torch.long).reshape(-1)
 
     def _set_pd_scale(self, xi: np.ndarray, ids: torch.Tensor):
-        scale = morph.pd_gain_scale(xi, self.eta)  # eta None -> morphology.DEFAULT_ETA
+        scale = morph.pd_gain_scale(xi, self.eta)
         self.pd_scale[ids] = torch.as_tensor(scale, dtype=torch.float32, device=self.device)
 
     def set_morphology(self, xi, env_ids=None) -> None:
         """Give worlds ``env_ids`` (default all) the legs ``xi`` ((k, 4) or (4,)) in place, without rebuilding:
         body mass/CoM/inertia, knee joint origin, collision boxes and foot sphere, then notify the solver
         (MuJoCo-Warp recomputes subtree masses and inverse weights). Call reset() for those worlds afterwards:
-        robots keep their base pose, so longer legs start inside the ground."""
+        robots keep their base pose, so longer legs start inside the ground. ``xi`` is checked by the caller
+        (ParkourEnv.set_morphology)."""
         ids = self._ids(env_ids)
-        xi = morph.validate_xi_batch(np.array(np.broadcast_to(np.asarray(xi, dtype=np.float64), (len(ids), 4))),
-                                     morph.PHYSICAL_LIMITS)
+        xi = np.array(np.broadcast_to(np.asarray(xi, dtype=np.float64), (len(ids), 4)))
         with wp.ScopedDevice(self.wp_device):
             write_morphology(self.model, self.layout, xi, ids.cpu().numpy())
             self.solver.notify_model_changed(MORPH_FLAGS)

@@ -16,8 +16,10 @@ import math
 import sys
 
 import numpy as np
+from omegaconf import OmegaConf
 
 from envs import morphology as morph
+from envs.config import compose, device_error
 
 FELL_TILT = 1.0  # [rad] roll or pitch beyond this counts as fallen
 FELL_HEIGHT = 0.5  # base below this fraction of the nominal standing height counts as fallen
@@ -46,9 +48,13 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=2.0)
     ap.add_argument("--xi", nargs="+", action="append", required=True, metavar="S",
                     help="four scale factors (" + " ".join(morph.XI_NAMES) + "); repeat for more robots")
-    ap.add_argument("--bounds", nargs=2, type=float, default=morph.DEFAULT_BOUNDS, metavar=("LOW", "HIGH"))
+    ap.add_argument("--bounds", nargs=2, type=float, default=None, metavar=("LOW", "HIGH"),
+                    help="the range each scale factor must lie in (default: morphology.bounds of conf/)")
     ap.add_argument("--config", default=None, help="sim config YAML (default: conf/sim/default.yaml)")
     args = ap.parse_args(argv)
+    morphology = compose("morphology/default")
+    if args.bounds is None:
+        args.bounds = [float(v) for v in morphology.bounds]
     try:
         xi = np.stack([morph.validate_xi([float(v) for v in x], args.bounds) for x in args.xi])
     except ValueError as err:  # float() of a non-number, or MorphologyError
@@ -58,18 +64,14 @@ def main(argv=None) -> int:
     if not args.seconds > 0:
         print("error: --seconds must be positive", file=sys.stderr)
         return 2
-    from envs.config import compose, device_error
-
     if (why := device_error(args.device)) is not None:
         print(f"error: {why}", file=sys.stderr)
         return 2
 
-    from omegaconf import OmegaConf
-
-    from envs.sim import QuadrupedSim
+    from envs.sim import QuadrupedSim  # Warp and Newton: only once the arguments are good
 
     cfg = OmegaConf.load(args.config) if args.config else compose("sim/default")
-    sim = QuadrupedSim(xi, cfg=cfg, device=args.device)
+    sim = QuadrupedSim(xi, cfg=cfg, device=args.device, eta=OmegaConf.to_container(morphology.eta))
     target = sim.default_joint_pos.expand(sim.num_envs, -1).clone()
     for _ in range(max(1, round(args.seconds / sim.policy_dt))):
         sim.step(target)

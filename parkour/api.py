@@ -28,12 +28,10 @@ def load_config(job: str = "finetune", overrides: list[str] | tuple = ()) -> Dic
 
 
 def _job_cfg(cfg: DictConfig, job: str) -> DictConfig:
+    """A resolved copy of cfg (a composed job config: its seed, device and resume are conf/'s) run as ``job``."""
     out = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
     with open_dict(out):
         out.job = job
-        out.setdefault("resume", False)
-        out.setdefault("seed", 1)
-        out.setdefault("device", "cpu")
     return out  # type: ignore[return-value]
 
 
@@ -165,7 +163,7 @@ def evaluate(cfg: DictConfig, xi, checkpoint: str, out_json: Path | None = None,
     max_steps = int(ev.max_steps or env.max_episode_length + 1)
     obs = env.reset()
     env.reset_eval_stats()
-    progress_s = float(ev.progress_s or 0)         # a 1000-step episode of many robots takes minutes on CPU
+    progress_s = float(ev.progress_s)              # a 1000-step episode of many robots takes minutes on CPU
     last_print = time.perf_counter()
     steps = 0
     with torch.inference_mode():

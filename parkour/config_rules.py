@@ -181,6 +181,7 @@ RULES: dict[str, Rule] = {
     "run_dir": PATH,
     "out_dir": PATH,
     # ---- morphology
+    "morphology.xi_range": Range(0, lo_open=True),
     "morphology.bounds": Free("envs.morphology.validate_bounds checks it (inside the template's physical limits)"),
     "morphology.xi": XI,
     "morphology.eta.*": Num(),  # polynomial coefficients of η(ξ), any sign

@@ -111,8 +111,9 @@ def check_values(cfg, prefix: str = "") -> None:
 def validate_job_config(cfg: DictConfig, check_device: bool = True) -> None:
     """Check the values a job reads (types, ranges, the device, ξ) right after composing, before anything is built
     or written: a bad one would otherwise surface as a traceback from the env or the runner, some of them after
-    the run dir was made. ``check_device=False``: the job runs elsewhere (a cluster node), only its spelling is
-    checked."""
+    the run dir was made. This (and parkour.api's entry points, through validate_morphology) is where ξ is checked:
+    the env and the simulator take it as given. ``check_device=False``: the job runs elsewhere (a cluster node),
+    only its spelling is checked."""
     from envs.morphology import MorphologyError, validate_bounds
 
     def value(key: str):

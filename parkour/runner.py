@@ -119,9 +119,9 @@ class ParkourRunner(OnPolicyRunner):
     progress line for the first and last iteration and at most every ``progress_s`` seconds in between (0: every
     iteration). ``save_interval`` 0 in train_cfg: only the final checkpoint (and the one of an interruption)."""
 
-    def __init__(self, env, train_cfg: dict, log_dir: str | None, device: str, meta: dict, job: str = "train",
-                 verbose: bool = True, progress_s: float = 0.0, git_diff: bool = True):
-        self.final_only = int(train_cfg.get("save_interval", 1)) == 0
+    def __init__(self, env, train_cfg: dict, log_dir: str | None, device: str, meta: dict, *, job: str,
+                 verbose: bool, progress_s: float, git_diff: bool):
+        self.final_only = int(train_cfg["save_interval"]) == 0
         if self.final_only:
             train_cfg = {**train_cfg, "save_interval": _NO_INTERVAL}
         self.verbose, self.progress_s = bool(verbose), float(progress_s)
@@ -231,10 +231,9 @@ def build_runner(env, cfg: DictConfig, log_dir: Path | None) -> ParkourRunner:
         "xi": None if cfg.morphology.xi is None else [float(v) for v in cfg.morphology.xi],
     }
     try:
-        return ParkourRunner(env, train_cfg, None if log_dir is None else str(log_dir), cfg.device, meta, cfg.job,
-                             verbose=bool(cfg.get("verbose", False)),
-                             progress_s=float(cfg.runner.get("progress_s") or 0.0),
-                             git_diff=bool(cfg.runner.get("git_diff", True)))
+        return ParkourRunner(env, train_cfg, None if log_dir is None else str(log_dir), cfg.device, meta, job=cfg.job,
+                             verbose=bool(cfg.verbose), progress_s=float(cfg.runner.progress_s),
+                             git_diff=bool(cfg.runner.git_diff))
     except (TypeError, ValueError) as e:  # unknown algorithm kwarg, bad obs group, ...
         raise JobError(f"cannot build the {cfg.algo.name} learner: {one_line(e)}") from None
 

@@ -21,3 +21,11 @@ def fast_bo(num_restarts: int, raw_samples: int, mc_samples: int) -> dict:
     """conf/codesign/default.yaml's GP settings with fewer restarts and samples (fast BO tests)."""
     return {**OmegaConf.to_container(group("codesign/default").bo), "num_restarts": num_restarts,
             "raw_samples": raw_samples, "mc_samples": mc_samples}
+
+
+def loop_settings(**kw):
+    """The co-design loop's settings for a loop test: one candidate at a time, never stopped by a failure streak,
+    no retries, unless the test says otherwise (n_trials, n_init and seed it always says)."""
+    from codesign.loop import LoopSettings  # BoTorch (~3 s): only the loop tests import it
+
+    return LoopSettings(**{"q": 1, "workers": 1, "max_consecutive_failures": 0, "retry_failed": False, **kw})

@@ -291,7 +291,7 @@ def test_a_run_dir_with_trials_but_no_record_is_refused(tmp_path):
 
     (tmp_path / "trials" / "0000").mkdir(parents=True)
     (tmp_path / RECORD_NAME).write_text("")
-    meta = {"task": "t", "bounds": SearchSpace.from_bounds([0.6, 1.4]).bounds, "method": "ours"}
+    meta = {"task": "t", "bounds": SearchSpace.from_bounds([0.6, 1.4], limits=[0.6, 1.4]).bounds, "method": "ours"}
     with pytest.raises(CodesignError, match="no record"):
         TrialRecord(tmp_path, meta)
     assert (tmp_path / RECORD_NAME).read_text() == "" and (tmp_path / "trials" / "0000").is_dir()
@@ -309,7 +309,7 @@ def test_a_record_line_with_a_xi_of_another_length_is_one_clear_error(tmp_path):
     from codesign.space import CodesignError, SearchSpace
     from codesign.record import TrialRecord
 
-    space = SearchSpace.from_bounds([0.6, 1.4])
+    space = SearchSpace.from_bounds([0.6, 1.4], limits=[0.6, 1.4])
     meta = {"task": "t", "bounds": space.bounds, "method": "ours", "xi_names": list(space.names)}
     with TrialRecord(tmp_path, meta) as rec:
         rec.append({"type": "pending", "trial": 0, "attempt": 0, "source": "sobol", "xi": [1.0, 1.0],

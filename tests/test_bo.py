@@ -9,10 +9,10 @@ import time
 import numpy as np
 import pytest
 
-from codesign.loop import CodesignLoop, LoopSettings
+from codesign.loop import CodesignLoop
 from codesign.record import TrialRecord
 from codesign.space import CodesignError, SearchSpace
-from tests.conf import fast_bo
+from tests.conf import fast_bo, loop_settings
 
 OPT = np.array([0.8, 1.2, 1.1, 0.7])  # interior optimum, away from the Sobol points' typical spread
 FAST_BO = fast_bo(num_restarts=6, raw_samples=128, mc_samples=128)
@@ -28,8 +28,8 @@ def _meta(space, task="synthetic", method="ours"):
 
 
 def _run(tmp_path, fitness, **kw):
-    space = SearchSpace.from_bounds([0.6, 1.4])
-    settings = LoopSettings(**{"n_trials": 12, "n_init": 5, "q": 1, "seed": 3, **kw})
+    space = SearchSpace.from_bounds([0.6, 1.4], limits=[0.6, 1.4])
+    settings = loop_settings(**{"n_trials": 12, "n_init": 5, "seed": 3, **kw})
     with TrialRecord(tmp_path, _meta(space)) as rec:
         CodesignLoop(rec, space, fitness, settings, FAST_BO, log=lambda s: None).run()
         return rec.finished(), rec.events
@@ -126,11 +126,11 @@ def test_inferred_noise_when_stderr_missing(tmp_path):
 
 def test_bad_settings_and_bounds():
     with pytest.raises(CodesignError, match="inverted"):
-        SearchSpace.from_bounds([1.2, 0.8])
+        SearchSpace.from_bounds([1.2, 0.8], limits=[0.6, 1.4])
     with pytest.raises(CodesignError, match="outside the template limits"):
-        SearchSpace.from_bounds([0.5, 1.4])
+        SearchSpace.from_bounds([0.5, 1.4], limits=[0.6, 1.4])
     with pytest.raises(CodesignError):
-        LoopSettings(n_trials=0).check()
+        loop_settings(n_trials=0, n_init=1, seed=0).check()
 
 
 def test_failed_policy_worst_steers_away_from_crashing_region(tmp_path):
@@ -140,11 +140,11 @@ def test_failed_policy_worst_steers_away_from_crashing_region(tmp_path):
             raise RuntimeError("crash")
         return {"fitness": float(5 * xi[0] - np.sum((np.asarray(xi[1:]) - 1.0) ** 2)), "stderr": 0.05}
 
-    space = SearchSpace.from_bounds([0.6, 1.4])
+    space = SearchSpace.from_bounds([0.6, 1.4], limits=[0.6, 1.4])
     n_failed = {}
     for policy in ("skip", "worst"):
         with TrialRecord(tmp_path / policy, _meta(space)) as rec:
-            fin = CodesignLoop(rec, space, cliff, LoopSettings(n_trials=13, n_init=5, seed=0),
+            fin = CodesignLoop(rec, space, cliff, loop_settings(n_trials=13, n_init=5, seed=0),
                                {**FAST_BO, "failed_policy": policy}, log=lambda s: None).run()
         n_failed[policy] = sum(t["status"] == "failed" for t in fin[5:])
     assert n_failed["worst"] <= 3 and n_failed["worst"] < n_failed["skip"], n_failed
@@ -154,8 +154,8 @@ def test_failure_streak_stops_the_run_and_resume_continues(tmp_path):
     def broken(xi):
         raise RuntimeError("checkpoint layout mismatch")
 
-    space = SearchSpace.from_bounds([0.6, 1.4])
-    settings = LoopSettings(n_trials=10, n_init=3, seed=1, max_consecutive_failures=3)
+    space = SearchSpace.from_bounds([0.6, 1.4], limits=[0.6, 1.4])
+    settings = loop_settings(n_trials=10, n_init=3, seed=1, max_consecutive_failures=3)
     with TrialRecord(tmp_path, _meta(space)) as rec:
         with pytest.raises(CodesignError, match="3 trials in a row failed.*layout mismatch"):
             CodesignLoop(rec, space, broken, settings, FAST_BO, log=lambda s: None).run()
@@ -171,17 +171,17 @@ def test_retry_failed_reruns_only_the_failed_trials_with_their_own_xi(tmp_path):
             raise RuntimeError("diverged")
         return bowl(xi)
 
-    space = SearchSpace.from_bounds([0.6, 1.4])
+    space = SearchSpace.from_bounds([0.6, 1.4], limits=[0.6, 1.4])
     with TrialRecord(tmp_path, _meta(space)) as rec:
-        first = CodesignLoop(rec, space, flaky, LoopSettings(n_trials=6, n_init=6, seed=2), FAST_BO,
+        first = CodesignLoop(rec, space, flaky, loop_settings(n_trials=6, n_init=6, seed=2), FAST_BO,
                              log=lambda s: None).run()
     failed = {t["trial"]: t["xi"] for t in first if t["status"] == "failed"}
     assert failed and len(failed) < 6
     with TrialRecord(tmp_path, _meta(space)) as rec:  # a plain resume keeps them failed
-        assert CodesignLoop(rec, space, bowl, LoopSettings(n_trials=6, n_init=6, seed=2), FAST_BO,
+        assert CodesignLoop(rec, space, bowl, loop_settings(n_trials=6, n_init=6, seed=2), FAST_BO,
                             log=lambda s: None).run() == first
     with TrialRecord(tmp_path, _meta(space)) as rec:
-        fin = CodesignLoop(rec, space, bowl, LoopSettings(n_trials=6, n_init=6, seed=2, retry_failed=True), FAST_BO,
+        fin = CodesignLoop(rec, space, bowl, loop_settings(n_trials=6, n_init=6, seed=2, retry_failed=True), FAST_BO,
                            log=lambda s: None).run()
     assert [t["status"] for t in fin] == ["done"] * 6
     for t in fin:
@@ -190,5 +190,5 @@ def test_retry_failed_reruns_only_the_failed_trials_with_their_own_xi(tmp_path):
         else:
             assert t == next(f for f in first if f["trial"] == t["trial"])  # finished trials are never rerun
     with TrialRecord(tmp_path, _meta(space)) as rec:  # nothing left to retry
-        assert CodesignLoop(rec, space, flaky, LoopSettings(n_trials=6, n_init=6, seed=2, retry_failed=True),
+        assert CodesignLoop(rec, space, flaky, loop_settings(n_trials=6, n_init=6, seed=2, retry_failed=True),
                             FAST_BO, log=lambda s: None).run() == fin

@@ -17,7 +17,7 @@ from tests.conf import group
 from envs import morphology as morph
 from envs import terrain as T
 from envs.sim import QuadrupedSim
-from tests.test_sim import hold
+from tests.test_sim import ETA, hold
 
 
 
@@ -171,7 +171,7 @@ def boxes_sim(tops):
     h = morph.nominal_standing_height(np.ones(4))[0]
     spawn = np.array([[0.0, 0.0, float(t) + h + 0.02] for t in tops])
     cfg = group("sim/default")
-    return QuadrupedSim(np.ones((2, 4)), cfg=cfg, device="cpu", terrain_boxes=box, plane_height=-1.0,
+    return QuadrupedSim(np.ones((2, 4)), cfg=cfg, device="cpu", eta=ETA, terrain_boxes=box, plane_height=-1.0,
                         spawn_pos=spawn), prof
 
 
@@ -194,5 +194,5 @@ def test_each_world_stands_on_its_own_boxes_and_they_move_with_its_tile():
 
 def test_terrain_boxes_and_a_heightfield_are_exclusive():
     with pytest.raises(ValueError, match="heights=None"):
-        QuadrupedSim(np.ones((1, 4)), cfg=group("sim/default"), device="cpu", heights=np.zeros((3, 3)),
+        QuadrupedSim(np.ones((1, 4)), cfg=group("sim/default"), device="cpu", eta=ETA, heights=np.zeros((3, 3)),
                      terrain_boxes=(np.zeros((1, 1, 3)), np.ones((1, 1, 3))))

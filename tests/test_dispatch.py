@@ -94,7 +94,7 @@ def test_failed_and_dead_jobs_are_failed_trials_and_resume_neither_repeats_nor_l
     first = {t["trial"]: t for t in finals}
 
     # A kill of the co-design process while trial 4 was in flight leaves its pending line and nothing else.
-    space = SearchSpace.from_bounds([0.6, 1.4])
+    space = SearchSpace.from_bounds([0.6, 1.4], limits=[0.6, 1.4])
     meta, _, _ = read_record(run / "trials.jsonl")
     u = bo.sobol_points(5, space.dim, 5)[4]
     xi4 = [round(float(v), 12) for v in space.from_unit(u[None])[0]]
@@ -202,7 +202,8 @@ def test_gpus_mode_gives_each_candidate_its_own_gpu(tmp_path):
 def test_gpu_pool_queues_candidates_beyond_the_gpus(tmp_path):
     from concurrent.futures import ThreadPoolExecutor
 
-    dsp = SubmititDispatch(slow_bowl, "gpus", gpus=[3], results_timeout_s=1, poll_s=0.2)
+    dsp = SubmititDispatch(slow_bowl, "gpus", timeout_min=10, gpus=[3], gpus_per_job=0, slurm={}, results_timeout_s=1,
+                           poll_s=0.2)
     with ThreadPoolExecutor(2) as ex:
         a, b = ex.map(lambda i: dsp([1.0, 1.0, 1.0, 1.0], tmp_path / f"t{i}"), range(2))
     assert a["cuda_visible_devices"] == b["cuda_visible_devices"] == "3"

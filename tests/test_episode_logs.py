@@ -58,7 +58,8 @@ def test_the_runner_logs_episode_means(tmp_path):
 
     cfg = algo_cfg("dreg")
     env = _EveryThirdStepEnds(num_envs=4)
-    runner = ParkourRunner(env, build_train_cfg(cfg["algo"], cfg["runner"]), str(tmp_path), "cpu", meta={})
+    runner = ParkourRunner(env, build_train_cfg(cfg["algo"], cfg["runner"]), str(tmp_path), "cpu", meta={},
+                           job="train", verbose=True, progress_s=0.0, git_diff=True)
     runner.learn(2)
     ea = EventAccumulator(glob.glob(str(tmp_path / "events.*"))[0])
     ea.Reload()

@@ -13,6 +13,7 @@ from omegaconf import OmegaConf
 from envs import morphology as M
 
 ROOT = Path(__file__).resolve().parents[1]
+BOUNDS = list(group("morphology/default").bounds)
 XIS = [(1.0, 1.0, 1.0, 1.0), (0.6, 1.4, 1.4, 0.6), (1.4, 1.4, 0.6, 0.6), (0.83, 1.17, 1.05, 0.71)]
 # Nominal figures of the template, as the foundation issue states them (independent of the parser under test).
 L, M_THIGH, M_CALF, B_THIGH, B_CALF = 0.2, 1.013, 0.166, 0.03, 0.016
@@ -24,7 +25,7 @@ def _load(path):
 
 @pytest.mark.parametrize("xi", XIS)
 def test_table_one_read_back(tmp_path, xi):
-    urdf = _load(M.write_urdf(xi, tmp_path / "r.urdf"))
+    urdf = _load(M.write_urdf(xi, tmp_path / "r.urdf", BOUNDS))
     links, joints = urdf.link_map, urdf.joint_map
     for leg in M.LEGS:
         front = leg[0] == "F"
@@ -48,7 +49,7 @@ def test_table_one_read_back(tmp_path, xi):
 
 
 def test_left_right_symmetry(tmp_path):
-    urdf = _load(M.write_urdf((0.7, 1.3, 1.1, 0.9), tmp_path / "r.urdf"))
+    urdf = _load(M.write_urdf((0.7, 1.3, 1.1, 0.9), tmp_path / "r.urdf", BOUNDS))
     for a, b in (("FL", "FR"), ("RL", "RR")):
         for part in ("thigh", "calf", "foot"):
             la, lb = urdf.link_map[f"{a}_{part}"], urdf.link_map[f"{b}_{part}"]
@@ -63,7 +64,7 @@ def test_left_right_symmetry(tmp_path):
 
 def test_total_mass_matches_formula(tmp_path):
     xi = (1.3, 0.7, 0.9, 1.2)
-    urdf = _load(M.write_urdf(xi, tmp_path / "r.urdf"))
+    urdf = _load(M.write_urdf(xi, tmp_path / "r.urdf", BOUNDS))
     mass = sum(link.inertial.mass for link in urdf.robot.links if link.inertial is not None)
     expected = 4.713 + 4 * (0.696 + 0.06) + 2 * (M_THIGH * (1.3 + 0.9) + M_CALF * (0.7 + 1.2))
     assert mass == pytest.approx(expected)
@@ -85,15 +86,15 @@ def test_eta_config_is_the_stated_criterion():
 def test_hash_is_stable_and_cache_reuses(tmp_path):
     assert M.xi_hash((1, 1.2, 0.8, 1)) == M.xi_hash(np.array([1.0, 1.2, 0.8, 1.0]))
     assert M.xi_hash((1, 1.2, 0.8, 1)) != M.xi_hash((1, 1.2, 0.8, 1.01))
-    p = M.cached_urdf((1, 1.2, 0.8, 1), tmp_path)
+    p = M.cached_urdf((1, 1.2, 0.8, 1), tmp_path, BOUNDS)
     mtime = p.stat().st_mtime_ns
-    assert M.cached_urdf((1.0, 1.2, 0.8, 1.0), tmp_path) == p and p.stat().st_mtime_ns == mtime
+    assert M.cached_urdf((1.0, 1.2, 0.8, 1.0), tmp_path, BOUNDS) == p and p.stat().st_mtime_ns == mtime
 
 
 @pytest.mark.parametrize("bad", [(1.5, 1, 1, 1), (1, 1, 1), (1, 1, 1, 0.59), (1, float("nan"), 1, 1)])
 def test_bad_xi_raises(bad):
     with pytest.raises(M.MorphologyError):
-        M.validate_xi(bad)
+        M.validate_xi(bad, BOUNDS)
 
 
 @pytest.mark.parametrize("bounds", [(1.4, 0.6), (0.1, 1.4), ("a", 1)])
@@ -136,7 +137,7 @@ def test_standing_height_grows_with_leg_length():
 def test_loads_in_newton(tmp_path):
     newton = pytest.importorskip("newton")
     xi = (1.2, 0.7, 0.9, 1.3)
-    path = M.write_urdf(xi, tmp_path / "r.urdf")
+    path = M.write_urdf(xi, tmp_path / "r.urdf", BOUNDS)
     builder = newton.ModelBuilder()
     builder.add_urdf(str(path), floating=True, collapse_fixed_joints=False)
     model = builder.finalize(device="cpu")

@@ -17,13 +17,13 @@ import torch
 from omegaconf import OmegaConf
 
 from codesign.fitness import ParkourFitness
-from codesign.loop import CodesignLoop, LoopSettings
+from codesign.loop import CodesignLoop
 from codesign.record import RECORD_NAME, TornRecordWarning, TrialRecord, read_record
 from codesign.space import CodesignError, SearchSpace
-from tests.conf import fast_bo
+from tests.conf import fast_bo, loop_settings
 
 REPO = Path(__file__).resolve().parents[1]
-SPACE = SearchSpace.from_bounds([0.6, 1.4])
+SPACE = SearchSpace.from_bounds([0.6, 1.4], limits=[0.6, 1.4])
 META = {"task": "synthetic", "bounds": SPACE.bounds, "method": "ours", "xi_names": list(SPACE.names)}
 FAST_BO = fast_bo(num_restarts=4, raw_samples=64, mc_samples=64)
 N_TRIALS = 7
@@ -35,7 +35,7 @@ def bowl(xi):
 
 def _loop(run_dir, fitness, n_trials=N_TRIALS):
     rec = TrialRecord(run_dir, META)
-    return rec, CodesignLoop(rec, SPACE, fitness, LoopSettings(n_trials=n_trials, n_init=3, seed=5), FAST_BO,
+    return rec, CodesignLoop(rec, SPACE, fitness, loop_settings(n_trials=n_trials, n_init=3, seed=5), FAST_BO,
                              log=lambda s: None)
 
 
@@ -43,17 +43,18 @@ CHILD = textwrap.dedent(f"""
     import sys, time, numpy as np
     from pathlib import Path
     sys.path.insert(0, {str(REPO)!r})
-    from codesign.loop import CodesignLoop, LoopSettings
+    from codesign.loop import CodesignLoop
+    from tests.conf import loop_settings
     from codesign.record import TrialRecord
     from codesign.space import SearchSpace
-    space = SearchSpace.from_bounds([0.6, 1.4])
+    space = SearchSpace.from_bounds([0.6, 1.4], limits=[0.6, 1.4])
     meta = {META!r}
     def fitness(xi, trial_dir):
         if trial_dir.name == "0004":
             time.sleep(120)          # in flight when the parent kills us
         return {{"fitness": float(5.0 - np.sum((np.asarray(xi) - 1.1) ** 2)), "stderr": 0.01}}
     rec = TrialRecord(Path(sys.argv[1]), meta)
-    CodesignLoop(rec, space, fitness, LoopSettings(n_trials={N_TRIALS}, n_init=3, seed=5), {FAST_BO!r},
+    CodesignLoop(rec, space, fitness, loop_settings(n_trials={N_TRIALS}, n_init=3, seed=5), {FAST_BO!r},
                  log=lambda s: None).run()
 """)
 
@@ -214,7 +215,7 @@ def test_subprocess_candidate_crash_is_a_failed_trial(tmp_path, monkeypatch):
     fit = ParkourFitness(OmegaConf.create({"codesign": {}}), "ours", None, mode="subprocess", timeout_s=60,
                          target="test_record:crashing_candidate")
     with TrialRecord(tmp_path, META) as rec:
-        fin = CodesignLoop(rec, SPACE, fit, LoopSettings(n_trials=4, n_init=4, seed=5), FAST_BO,
+        fin = CodesignLoop(rec, SPACE, fit, loop_settings(n_trials=4, n_init=4, seed=5), FAST_BO,
                            log=lambda s: None).run()
     by = {t["trial"]: t for t in fin}
     assert len(fin) == 4

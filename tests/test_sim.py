@@ -22,12 +22,13 @@ from tests.conf import group
 CORNERS = np.array(list(itertools.product((0.6, 1.4), repeat=4)), dtype=float)
 XI = np.vstack([CORNERS, np.ones((1, 4))])  # 17 robots: corners, then the centre
 LOW, HIGH, CENTRE = 0, 15, 16  # rows of ξ = 0.6⁴, 1.4⁴, 1⁴
+ETA = dict(group("morphology/default").eta)  # the PD correction of paper eq. (1), as the env passes it
 KIN_TOL = 0.003  # [m] trunk height vs the kinematics of the measured joint angles (contact penetration ~1 mm)
 
 
 @pytest.fixture(scope="module")
 def sim():
-    return QuadrupedSim(XI, cfg=group("sim/default"), device="cpu")
+    return QuadrupedSim(XI, cfg=group("sim/default"), device="cpu", eta=ETA)
 
 
 def spawn(sim, ids):
@@ -222,7 +223,7 @@ def test_graph_replay_matches_eager_stepping(fresh):
     cfg = group("sim/default")
     cfg.graph = False
     rows = [LOW, CENTRE]
-    eager = QuadrupedSim(XI[rows], cfg=cfg, device="cpu")
+    eager = QuadrupedSim(XI[rows], cfg=cfg, device="cpu", eta=ETA)
     assert not eager.graph_captured
     spawn(eager, range(2))
     gen = torch.Generator().manual_seed(2)
@@ -251,7 +252,7 @@ def test_heightfield_terrain_supports_robots_at_its_heights(block):
     spawn_pos = np.column_stack([xy, ground + h0 + 0.02])
     cfg = group("sim/default")
     cfg.hfield_block = block
-    sim = QuadrupedSim(xi, cfg=cfg, device="cpu", heights=heights, resolution=res, origin_xy=(x0, y0),
+    sim = QuadrupedSim(xi, cfg=cfg, device="cpu", eta=ETA, heights=heights, resolution=res, origin_xy=(x0, y0),
                        spawn_pos=spawn_pos)
     if block is not None:  # 80 x 40 cells in blocks of 11 x 10: 8 x 4 heightfields
         assert int((sim.solver.mjw_model.geom_type.numpy() == 1).sum()) == 32  # mjGEOM_HFIELD
@@ -282,7 +283,7 @@ from envs.sim import QuadrupedSim
 c = compose("sim/default")
 c.iterations, c.ls_iterations, c.graph = 1, 1, False  # a budget every world exhausts on every substep
 c.solver_limit_warnings = sys.argv[1] == "true"
-sim = QuadrupedSim(np.ones((2, 4)), cfg=c, device="cpu")
+sim = QuadrupedSim(np.ones((2, 4)), cfg=c, device="cpu", eta=dict(compose("morphology/default").eta))
 for _ in range(3):
     sim.step(torch.zeros(2, 12))
 """
@@ -307,7 +308,7 @@ def test_worlds_that_use_the_whole_solver_budget_are_counted_without_a_print(sim
     # each read, and MuJoCo-Warp's in-kernel print stays off (sim.solver_limit_warnings follows `verbose`: false)
     c = group("sim/default")
     c.iterations, c.ls_iterations = 1, 1
-    tight = QuadrupedSim(XI[:3], cfg=c, device="cpu")
+    tight = QuadrupedSim(XI[:3], cfg=c, device="cpu", eta=ETA)
     assert tight.take_solver_limit_worlds() == 0  # the build's warm-up steps are not counted
     hold(tight, 0.5)  # spawned 2 cm up: the feet land within the first steps, then the contacts need the solver
     assert tight.take_solver_limit_worlds() == 3

@@ -11,7 +11,7 @@ reuse_env: true               # inprocess only: one fine-tune and one evaluation
                               # build-time state restored before each use (saves ~20 s of env build per candidate on CPU)
 max_consecutive_failures: 5   # stop after this many failed trials in a row (a systematic fault); 0: never
 retry_failed: false           # a resumed run first re-runs the record's failed trials (same ξ, a new attempt)
-limits: [0.6, 1.4]            # morphology.bounds must lie inside the generalist's pre-training range
+limits: ${morphology.xi_range}  # morphology.bounds must lie inside the generalist's pre-training range
 report: true                  # write report.md + plots at the end
 bo:
   noise: observed             # observed: GP noise = evaluation stderr² (FixedNoise) | inferred: learned, homoscedastic

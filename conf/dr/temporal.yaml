@@ -7,5 +7,5 @@ defaults:
   - _self_
 mode: temporal
 grid:
-  thigh: [0.6, 1.4, 9]            # linspace(lo, hi, n)
-  shank: [0.6, 1.4, 9]
+  thigh: ['${morphology.xi_range[0]}', '${morphology.xi_range[1]}', 9]   # linspace(lo, hi, n)
+  shank: ['${morphology.xi_range[0]}', '${morphology.xi_range[1]}', 9]

@@ -1,5 +1,8 @@
 # Leg morphology ξ = (front thigh, front shank, hind thigh, hind shank); left and right legs identical.
-bounds: [0.6, 1.4]          # Spatial-DR range ξ_i ~ U(bounds) and the BO search space
+# The paper's ξ range (Sec. II-B: ξ_i ~ U(0.6, 1.4)), the one the generalist is pre-trained on: bounds, the co-design
+# and heatmap limits, the heatmap's, offline baselines' and Temporal-DR's grids are interpolated from it.
+xi_range: [0.6, 1.4]
+bounds: ${.xi_range}        # Spatial-DR range ξ_i ~ U(bounds) and the BO search space
 xi: null                    # a fixed ξ [a, b, c, d] (fine-tuning, evaluation); null = per the dr group
 template: urdf_templates/quadruped.urdf
 # PD correction of paper eq. (1), η(s) = a s³ + b s² + c s + d, on Kp and Kd of the thigh (HipY) and knee joints.
