@@ -9,7 +9,7 @@ from typing import Callable
 from omegaconf import DictConfig
 
 from codesign.space import CodesignError
-from envs.config import CONF_DIR, ConfigError, compose  # noqa: F401  (CONF_DIR: where the co-design configs live)
+from envs.config import ConfigError, compose
 from parkour.errors import sigterm_as_interrupt
 
 

@@ -96,10 +96,11 @@ class EnvCache:
     def get(self, role: str, cfg: DictConfig, xi):
         if role not in self._envs:
             from parkour import jobs
+            from parkour.job_config import with_xi
             from parkour.job_config import seed_everything
 
             seed_everything(int(cfg.seed))  # as parkour.api does before its own build: same robots, same DR draws
-            built = jobs.with_xi(cfg, xi)
+            built = with_xi(cfg, xi)
             env = jobs.build_env(course_config(built) if role == "evaluate" else built)  # as api.evaluate builds it
             self._envs[role] = (env, env.snapshot())
         env, snap = self._envs[role]

@@ -297,7 +297,8 @@ def write_video(run_dir: Path, overrides=(), log=print) -> dict:
     """best_vs_nominal.mp4 / .gif / _strip.png in run_dir: the best candidate with its policy (left) and the nominal
     robot with the run's generalist (right), each alone on the same tile of the task's first column (parkour.play,
     conf/play.yaml; ``overrides`` of it, e.g. play.level=6), and a link to them in report.md."""
-    from parkour import jobs
+    from parkour.errors import JobError, one_line
+    from parkour.job_config import compose_job
     from parkour import play as P
 
     meta, events = load_run(Path(run_dir))
@@ -313,11 +314,11 @@ def write_video(run_dir: Path, overrides=(), log=print) -> dict:
     for k, (ckpt, xi, label) in enumerate(shown):
         label = f"{label}, xi = {[round(float(v), 2) for v in xi]}"
         try:
-            cfg, _ = jobs.compose_job("play", [f"checkpoint={ckpt}", f"play.xi=[{list(map(float, xi))}]", *common,
-                                               f"play.colour_offset={k}", f"play.label='{label}'"])
+            cfg, _ = compose_job("play", [f"checkpoint={ckpt}", f"play.xi=[{list(map(float, xi))}]", *common,
+                                          f"play.colour_offset={k}", f"play.label='{label}'"])
             recs.append(P.record(cfg))
-        except (jobs.JobError, P.render.RenderError) as e:
-            raise CodesignError(f"video: {jobs.one_line(e)}") from None
+        except (JobError, P.render.RenderError) as e:
+            raise CodesignError(f"video: {one_line(e)}") from None
     out = P.write(P.side_by_side(recs), cfg.play, Path(run_dir), stem="best_vs_nominal")
     report = Path(run_dir) / "report.md"
     if report.is_file() and "best_vs_nominal" not in report.read_text():

@@ -21,7 +21,7 @@ from typing import Callable
 
 from omegaconf import DictConfig, OmegaConf
 
-from codesign.checkpoints import checkpoint_path, resolve_checkpoint  # noqa: F401  (moved there; old names kept)
+from codesign.checkpoints import resolve_checkpoint
 from codesign.config import check_values, cli_main, compose_config
 from codesign.dispatch import build_dispatch
 from codesign.fitness import METHODS, ParkourFitness, check_candidate_configs, fitness_meta

@@ -15,15 +15,18 @@ import torch
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from parkour import distributed, jobs
+from parkour.checkpoints import precheck_algo, read_checkpoint
 from parkour.course import course_config
 from parkour.errors import JobError
+from parkour.job_config import compose_job, configure_torch, seed_everything, validate_morphology, with_xi
+from parkour.runner import inference_policy
 
 __all__ = ["JobError", "evaluate", "finetune", "load_config", "pretrain"]
 
 
 def load_config(job: str = "finetune", overrides: list[str] | tuple = ()) -> DictConfig:
     """conf/<job>.yaml composed with Hydra overrides (no run dir is created)."""
-    cfg, _ = jobs.compose_job(job, list(overrides))
+    cfg, _ = compose_job(job, list(overrides))
     return cfg
 
 
@@ -48,7 +51,7 @@ def pretrain(cfg: DictConfig, run_dir: Path, overrides: list[str] | None = None)
     """Pre-train the generalist (dr=spatial|none|temporal) in run_dir.
     Returns dict(checkpoint, iterations, wall_s, run_dir, exported, progress[, temporal_dr])."""
     cfg = _job_cfg(cfg, "pretrain")
-    jobs.validate_morphology(cfg, required=False)
+    validate_morphology(cfg, required=False)
     cbs = _callbacks(cfg)
     cfg, rank = distributed.configure(cfg)  # torchrun: device cuda:LOCAL_RANK, seed + RANK (no-op otherwise)
     if rank.distributed:
@@ -72,8 +75,8 @@ def finetune(cfg: DictConfig, xi, checkpoint: str | None, run_dir: Path, overrid
     cfg.runner.max_iterations; ``checkpoint=None`` is standard training from scratch.  ``env``: an existing
     ParkourEnv to reuse (its morphology is set to xi in place) instead of building one.
     Returns dict(checkpoint=str, iterations=int, wall_s=float, run_dir, exported, progress, interrupted)."""
-    cfg = jobs.with_xi(_job_cfg(cfg, "finetune"), xi)
-    xi_arr = jobs.validate_morphology(cfg, required=True)
+    cfg = with_xi(_job_cfg(cfg, "finetune"), xi)
+    xi_arr = validate_morphology(cfg, required=True)
     return jobs.train(cfg, Path(run_dir), checkpoint, overrides=overrides, env=_reuse(env, xi_arr))
 
 
@@ -145,17 +148,17 @@ def evaluate(cfg: DictConfig, xi, checkpoint: str, out_json: Path | None = None,
     codesign.offline); ``policy(obs) -> actions``, and ``policy.observe(rewards, dones)`` after each step if it has
     one (a decision transformer conditions on the rewards so far)."""
     t0 = time.perf_counter()
-    cfg = jobs.with_xi(_job_cfg(cfg, "evaluate"), xi)
-    xi_arr = jobs.validate_morphology(cfg, required=True)
+    cfg = with_xi(_job_cfg(cfg, "evaluate"), xi)
+    xi_arr = validate_morphology(cfg, required=True)
     if not checkpoint:
         raise JobError("evaluate needs checkpoint=PATH")
     if make_policy is None:
-        ckpt = jobs.read_checkpoint(checkpoint)
-        jobs.precheck_algo(ckpt, checkpoint, cfg)
-    jobs.configure_torch(cfg)
-    jobs.seed_everything(int(cfg.seed))
+        ckpt = read_checkpoint(checkpoint)
+        precheck_algo(ckpt, checkpoint, cfg)
+    configure_torch(cfg)
+    seed_everything(int(cfg.seed))
     env = jobs.build_env(course_config(cfg)) if env is None else _reuse(env, xi_arr)
-    policy = jobs.inference_policy(env, cfg, ckpt, checkpoint) if make_policy is None else make_policy(env)
+    policy = inference_policy(env, cfg, ckpt, checkpoint) if make_policy is None else make_policy(env)
     observe = getattr(policy, "observe", None)
 
     n = env.num_envs

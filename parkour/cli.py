@@ -15,7 +15,8 @@ from pathlib import Path
 from omegaconf import OmegaConf
 
 from parkour import api, jobs
-from parkour.errors import sigterm_as_interrupt
+from parkour.errors import JobError, one_line, sigterm_as_interrupt
+from parkour.job_config import RUN_LOCATION_KEYS, _override_key, compose_job, resume_overrides, validate_job_config
 
 USAGE = """usage: python -m parkour.{job} [key=value ...]   (Hydra overrides)
   e.g. experiment=smoke device=cuda:0 env.num_envs=6144 runner.max_iterations=6000 seed=2
@@ -30,30 +31,30 @@ def _run(job: str, argv: list[str]) -> int:
         print(USAGE.format(job=job))
         return 0
     overrides = list(argv)
-    cfg, run_dir = jobs.compose_job(job, overrides)
+    cfg, run_dir = compose_job(job, overrides)
     if cfg.resume:
-        overrides = jobs.resume_overrides(run_dir, overrides)
-        cfg, _ = jobs.compose_job(job, overrides + [f"hydra.run.dir={run_dir}", "resume=true"])
-    jobs.validate_job_config(cfg)
+        overrides = resume_overrides(run_dir, overrides)
+        cfg, _ = compose_job(job, overrides + [f"hydra.run.dir={run_dir}", "resume=true"])
+    validate_job_config(cfg)
     jobs.check_writable(run_dir)
     if job == "evaluate" and cfg.evaluate.out_json:
         jobs.check_writable(Path(str(cfg.evaluate.out_json)).parent, "directory of evaluate.out_json")
-    saved = [o for o in overrides if jobs._override_key(o) not in jobs.RUN_LOCATION_KEYS]
+    saved = [o for o in overrides if _override_key(o) not in RUN_LOCATION_KEYS]
 
     if job == "pretrain":
         out = api.pretrain(cfg, run_dir, overrides=saved)
     elif job == "finetune":
         if OmegaConf.is_missing(cfg, "checkpoint"):
-            raise jobs.JobError("finetune needs checkpoint=PATH (a pretrained model_<it>.pt) or checkpoint=null "
-                                "(standard training from scratch)")
+            raise JobError("finetune needs checkpoint=PATH (a pretrained model_<it>.pt) or checkpoint=null "
+                           "(standard training from scratch)")
         out = api.finetune(cfg, cfg.morphology.xi, cfg.checkpoint, run_dir, overrides=saved)
     elif job == "evaluate":
         if OmegaConf.is_missing(cfg, "checkpoint") or not cfg.checkpoint:
-            raise jobs.JobError("evaluate needs checkpoint=PATH")
+            raise JobError("evaluate needs checkpoint=PATH")
         jobs.claim_run_dir(run_dir, resume=False)
         target = Path(str(cfg.evaluate.out_json or run_dir / "eval.json"))
         if target.exists():  # an earlier result is never replaced
-            raise jobs.JobError(f"evaluate.out_json={target} already exists: choose another file or remove it")
+            raise JobError(f"evaluate.out_json={target} already exists: choose another file or remove it")
         out = api.evaluate(cfg, cfg.morphology.xi, cfg.checkpoint)
         jobs.write_eval_json(target, out)  # only a finite result is written
         run_dir.mkdir(parents=True, exist_ok=True)  # only after success: bad input leaves no run dir
@@ -74,8 +75,8 @@ def main(job: str, argv: list[str] | None = None) -> int:
     try:
         with sigterm_as_interrupt():
             return _run(job, sys.argv[1:] if argv is None else list(argv))
-    except (jobs.JobError, MorphologyError) as e:
-        print(f"{job}: error: {jobs.one_line(e)}", file=sys.stderr)
+    except (JobError, MorphologyError) as e:
+        print(f"{job}: error: {one_line(e)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"{job}: interrupted", file=sys.stderr)

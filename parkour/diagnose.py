@@ -19,8 +19,12 @@ from omegaconf import OmegaConf
 
 from envs import terrain as T
 from parkour import api, jobs
+from parkour.checkpoints import precheck_algo, read_checkpoint
 from parkour.course import course_config
+from parkour.errors import JobError, one_line
 from parkour.fileio import atomic_write_json
+from parkour.job_config import compose_job, configure_torch, seed_everything, validate_job_config, validate_morphology
+from parkour.runner import inference_policy
 
 USAGE = "usage: python -m parkour.diagnose CHECKPOINT [key=value ...]   (overrides of conf/diagnose.yaml)"
 TILE_MODES = ("spread", "training", "level")
@@ -33,23 +37,23 @@ def place(tile_type: np.ndarray, n: int, mode: str, level: int, types, saved: di
     if types:
         unknown = sorted(set(types) - set(names))
         if unknown:
-            raise jobs.JobError(f"diagnose.types: {unknown} not on this task's terrain (it has {names})")
+            raise JobError(f"diagnose.types: {unknown} not on this task's terrain (it has {names})")
         names = [t for t in names if t in types]
     if mode == "training":
         if not saved:
-            raise jobs.JobError("diagnose.tiles=training: the checkpoint holds no curriculum state")
+            raise JobError("diagnose.tiles=training: the checkpoint holds no curriculum state")
         lv, col = np.asarray(saved["terrain_levels"]), np.asarray(saved["terrain_cols"])
         if lv.max() >= R or col.max() >= C:
-            raise jobs.JobError("diagnose.tiles=training: the checkpoint's terrain is larger than this task's")
+            raise JobError("diagnose.tiles=training: the checkpoint's terrain is larger than this task's")
         trained = saved.get("tile_type")
         if trained is not None and not np.array_equal(np.asarray(trained), tile_type):
-            raise jobs.JobError("diagnose.tiles=training: the checkpoint trained on another terrain (its tile types "
-                                "per level and column differ): pass the task overrides it was trained with")
+            raise JobError("diagnose.tiles=training: the checkpoint trained on another terrain (its tile types "
+                           "per level and column differ): pass the task overrides it was trained with")
         keep = np.isin(tile_type[lv, col], [T.TYPE_ID[t] for t in names])
         pick = np.random.default_rng(seed).choice(np.flatnonzero(keep), size=n, replace=keep.sum() < n)
         return lv[pick], col[pick]
     if not 0 <= level < R:
-        raise jobs.JobError(f"diagnose.level={level}: the terrain has levels 0..{R - 1}")
+        raise JobError(f"diagnose.level={level}: the terrain has levels 0..{R - 1}")
     lv, col = np.zeros(n, np.int64), np.zeros(n, np.int64)
     for r in range(n):
         t = names[r % len(names)]
@@ -138,14 +142,14 @@ def report(doc: dict) -> str:
 
 def diagnose(cfg, checkpoint: str) -> dict:
     """The diagnosis (module docstring) of ``checkpoint`` under the composed conf/diagnose.yaml ``cfg``."""
-    ckpt = jobs.read_checkpoint(checkpoint)
-    jobs.precheck_algo(ckpt, checkpoint, cfg)
+    ckpt = read_checkpoint(checkpoint)
+    precheck_algo(ckpt, checkpoint, cfg)
     mode = str(cfg.diagnose.tiles)
     if mode not in TILE_MODES:
-        raise jobs.JobError(f"diagnose.tiles={mode!r}: expected one of {', '.join(TILE_MODES)}")
-    xi = jobs.validate_morphology(cfg, required=True)
-    jobs.configure_torch(cfg)
-    jobs.seed_everything(int(cfg.seed))
+        raise JobError(f"diagnose.tiles={mode!r}: expected one of {', '.join(TILE_MODES)}")
+    xi = validate_morphology(cfg, required=True)
+    configure_torch(cfg)
+    seed_everything(int(cfg.seed))
     env = jobs.build_env(course_config(cfg))  # evaluate.course=true: the fitness course's tiles
     tile_type = env.tile_type.cpu().numpy()
     types = OmegaConf.to_container(cfg.diagnose.types) if cfg.diagnose.types is not None else None
@@ -156,7 +160,7 @@ def diagnose(cfg, checkpoint: str) -> dict:
     probe = {}
 
     def make_policy(e):
-        probe["feet"] = FootLift(e, jobs.inference_policy(e, cfg, ckpt, checkpoint))
+        probe["feet"] = FootLift(e, inference_policy(e, cfg, ckpt, checkpoint))
         return probe["feet"]
 
     ev = api.evaluate(cfg, xi, checkpoint, env=env, make_policy=make_policy)
@@ -180,17 +184,17 @@ def main(argv: list[str] | None = None) -> int:
 
     checkpoint, overrides = args[0], args[1:]
     try:
-        cfg, run_dir = jobs.compose_job("diagnose", overrides)
-        jobs.validate_job_config(cfg)
+        cfg, run_dir = compose_job("diagnose", overrides)
+        validate_job_config(cfg)
         target = Path(cfg.diagnose.out_json) if cfg.diagnose.out_json else run_dir / "diagnose.json"
         jobs.claim_run_dir(run_dir, resume=False)
         if target.exists():
-            raise jobs.JobError(f"diagnose.out_json={target} exists: name a new file")
+            raise JobError(f"diagnose.out_json={target} exists: name a new file")
         doc = diagnose(cfg, checkpoint)
         target.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_json(target, doc, indent=1)
-    except (jobs.JobError, MorphologyError) as e:
-        print(f"diagnose: error: {jobs.one_line(e)}", file=sys.stderr)
+    except (JobError, MorphologyError) as e:
+        print(f"diagnose: error: {one_line(e)}", file=sys.stderr)
         return 2
     print(report(doc))
     print(f"[diagnose] wrote {target}")

@@ -14,7 +14,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from envs.config import CONF_DIR, ConfigError, compose, device_error  # noqa: F401  (CONF_DIR re-exported)
+from envs.config import ConfigError, compose, device_error
 from parkour.distributed import DistributedError, rank_info
 from parkour.errors import JobError, one_line
 

@@ -5,16 +5,9 @@ env and the rsl-rl runner -> only then claim the run dir (so bad input never lea
 an existing one) -> train -> export.  Every user error is a :class:`JobError` whose message is one line; the CLI
 prints it and exits 2.
 
-The machinery lives in modules of its own, and every name is re-exported here (``parkour.jobs.X`` keeps working, as
-does the logger class path ``parkour.jobs:ScalarsJsonlWriter`` of runs made before the split):
-
-* parkour.errors      JobError, one_line
-* parkour.job_config  compose_job, resume overrides, validate_job_config / validate_morphology, with_xi,
-                      configure_torch, seed_everything
-* parkour.checkpoints list_checkpoints, read_checkpoint, precheck_algo, adopt_checkpoint_layout, check_compatible
-* parkour.runner      ParkourRunner, ScalarsJsonlWriter, episode_weighted_logs, build_runner, inference_policy,
-                      export_policy
-* parkour.fileio      atomic writes (tmp + rename)
+The machinery lives in modules of its own: parkour.errors (JobError, one_line), parkour.job_config (composing,
+resumed runs' overrides, validation, with_xi, process settings), parkour.checkpoints (reading and checking
+checkpoints), parkour.runner (the rsl-rl runner, inference, export), parkour.fileio (atomic writes).
 """
 
 from __future__ import annotations
@@ -29,42 +22,14 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from parkour.checkpoints import (  # noqa: F401  (re-exported)
-    CHECKPOINT_RE,
-    adopt_checkpoint_layout,
-    check_compatible,
-    list_checkpoints,
-    precheck_algo,
-    read_checkpoint,
-)
+from parkour.checkpoints import (adopt_checkpoint_layout, check_compatible, list_checkpoints, precheck_algo,
+                                 read_checkpoint)
 from parkour.distributed import is_main_process
-from parkour.errors import JobError, one_line  # noqa: F401  (re-exported)
+from parkour.errors import JobError, one_line
 from parkour.fileio import atomic_write_json
+from parkour.job_config import configure_torch, seed_everything
 from parkour.runlog import trim_progress
-from parkour.job_config import (  # noqa: F401  (re-exported)
-    CONF_DIR,
-    REPO,
-    RESUME_MUTABLE,
-    RUN_LOCATION_KEYS,
-    _checked_device,
-    _override_key,
-    compose_job,
-    configure_torch,
-    resume_overrides,
-    seed_everything,
-    validate_job_config,
-    validate_morphology,
-    with_xi,
-)
-from parkour.runner import (  # noqa: F401  (re-exported)
-    META_FORMAT,
-    ParkourRunner,
-    ScalarsJsonlWriter,
-    build_runner,
-    episode_weighted_logs,
-    export_policy,
-    inference_policy,
-)
+from parkour.runner import build_runner, export_policy
 
 
 # -------------------------------------------------------------------------------------------------------- run dir

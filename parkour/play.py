@@ -30,8 +30,11 @@ import torch
 from omegaconf import OmegaConf
 
 from parkour import jobs
+from parkour.checkpoints import precheck_algo, read_checkpoint
 from parkour.course import course_config
-from parkour.errors import sigterm_as_interrupt
+from parkour.errors import JobError, one_line, sigterm_as_interrupt
+from parkour.job_config import compose_job, configure_torch, seed_everything, validate_job_config, with_xi
+from parkour.runner import inference_policy
 
 USAGE = """usage: python -m parkour.play checkpoint=PATH [key=value ...]   (overrides of conf/play.yaml)
   e.g. checkpoint=checkpoints/generalist/model.pt task=long_jump play.level=6
@@ -57,12 +60,12 @@ def tile(cfg, kind: str | None, level: int) -> tuple[int, int, str]:
 
     R = int(cfg.env.terrain.num_rows)
     if not 0 <= level < R:
-        raise jobs.JobError(f"play.level={level}: the terrain has levels 0..{R - 1}")
+        raise JobError(f"play.level={level}: the terrain has levels 0..{R - 1}")
     types = T.column_types(cfg.task.terrain, int(cfg.env.terrain.num_cols))
     if kind is None:
         return level, 0, types[0]
     if kind not in types:
-        raise jobs.JobError(f"play.tile_type={kind!r}: this task's terrain has {sorted(set(types))}")
+        raise JobError(f"play.tile_type={kind!r}: this task's terrain has {sorted(set(types))}")
     return level, types.index(kind), kind
 
 
@@ -121,29 +124,29 @@ def record(cfg, web_dir: Path | None = None) -> dict:
     try:
         xis = robots(cfg)
     except MorphologyError as e:
-        raise jobs.JobError(jobs.one_line(e)) from None
+        raise JobError(one_line(e)) from None
     if OmegaConf.is_missing(cfg, "checkpoint") or not cfg.checkpoint:
-        raise jobs.JobError("play needs checkpoint=PATH")
-    ckpt = jobs.read_checkpoint(cfg.checkpoint)
-    jobs.precheck_algo(ckpt, cfg.checkpoint, cfg)
+        raise JobError("play needs checkpoint=PATH")
+    ckpt = read_checkpoint(cfg.checkpoint)
+    precheck_algo(ckpt, cfg.checkpoint, cfg)
     if float(pc.seconds) <= 0 or int(pc.fps) <= 0 or int(pc.web_fps) <= 0:
-        raise jobs.JobError(f"play.seconds, play.fps and play.web_fps must be > 0 (got {pc.seconds}, {pc.fps}, "
-                            f"{pc.web_fps})")
+        raise JobError(f"play.seconds, play.fps and play.web_fps must be > 0 (got {pc.seconds}, {pc.fps}, "
+                       f"{pc.web_fps})")
     if int(pc.width) % 2 or int(pc.height) % 2 or min(int(pc.width), int(pc.height)) < 16:
-        raise jobs.JobError(f"play.width and play.height must be even and >= 16 (H.264), got {pc.width} x {pc.height}")
+        raise JobError(f"play.width and play.height must be even and >= 16 (H.264), got {pc.width} x {pc.height}")
     lv, col, kind = tile(cfg, pc.tile_type, int(pc.level))
     if web_dir is not None:  # both before the (slow) env build; viser first: its check imports nothing of MuJoCo's
         web.check_available()
     render.check_available()
-    cfg = jobs.with_xi(cfg, None)
+    cfg = with_xi(cfg, None)
     cfg.env.num_envs = len(xis)
-    jobs.configure_torch(cfg)
-    jobs.seed_everything(int(cfg.seed))
+    configure_torch(cfg)
+    seed_everything(int(cfg.seed))
     env = jobs.build_env(course_config(cfg))  # evaluate.course: the fitness course's tiles (default: the training ones)
     env.set_morphology(xis)
     n = len(xis)
     obs = env.load_curriculum_state({"terrain_levels": torch.full((n,), lv), "terrain_cols": torch.full((n,), col)})
-    policy = jobs.inference_policy(env, cfg, ckpt, cfg.checkpoint)
+    policy = inference_policy(env, cfg, ckpt, cfg.checkpoint)
     cam = pc.camera
     rnd = render.SimRenderer(env.sim, range(n), int(pc.width), int(pc.height), float(pc.spacing),
                              floor=float(env._box_floor), distance=float(cam.distance), azimuth=float(cam.azimuth),
@@ -218,10 +221,10 @@ def open_server(cfg, run_dir: Path):
     """The HTTP server of the run's web recording (``play.serve``), bound now."""
     pc = cfg.play
     if not pc.web:
-        raise jobs.JobError("play.serve=true serves the web recording: it needs play.web=true")
+        raise JobError("play.serve=true serves the web recording: it needs play.web=true")
     port = pc.serve_port
     if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
-        raise jobs.JobError(f"play.serve_port must be an integer in [0, 65535], got {port!r}")
+        raise JobError(f"play.serve_port must be an integer in [0, 65535], got {port!r}")
     return web.open_server(run_dir / str(pc.web_dir), str(pc.serve_host), port)
 
 
@@ -246,14 +249,14 @@ def main(argv: list[str] | None = None) -> int:
 
     server = None
     try:
-        cfg, run_dir = jobs.compose_job("play", args)
-        jobs.validate_job_config(cfg)
+        cfg, run_dir = compose_job("play", args)
+        validate_job_config(cfg)
         if cfg.play.serve:  # bound before the run: a port in use is an error now, not minutes later
             server = open_server(cfg, run_dir)
         jobs.claim_run_dir(run_dir, resume=False)
         play(cfg, run_dir)
-    except (jobs.JobError, MorphologyError, render.RenderError, web.WebError) as e:
-        print(f"play: error: {jobs.one_line(e)}", file=sys.stderr)
+    except (JobError, MorphologyError, render.RenderError, web.WebError) as e:
+        print(f"play: error: {one_line(e)}", file=sys.stderr)
         if server is not None:
             server.server_close()
         return 2

@@ -200,10 +200,7 @@ class ParkourRunner(OnPolicyRunner):
 
 
 class ScalarsJsonlWriter(LogWriter):
-    """Fallback rsl-rl log writer (scalars.jsonl in the run dir) where the tensorboard package is not installed.
-
-    Also importable as ``parkour.jobs:ScalarsJsonlWriter``, the class path runs made before parkour.runner existed
-    name it by."""
+    """Fallback rsl-rl log writer (scalars.jsonl in the run dir) where the tensorboard package is not installed."""
 
     def __init__(self, log_dir: str):
         Path(log_dir).mkdir(parents=True, exist_ok=True)

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from parkour import ablate
-from parkour.jobs import list_checkpoints
+from parkour.checkpoints import list_checkpoints
 
 ROOT = Path(__file__).resolve().parents[1]
 

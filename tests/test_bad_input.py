@@ -16,6 +16,8 @@ import torch
 from codesign import run as codesign_run
 from codesign.record import RECORD_NAME, finished_trials, pending_trials, read_record
 from parkour import cli, jobs
+from parkour.checkpoints import read_checkpoint
+from parkour.errors import JobError
 
 REPO = Path(__file__).resolve().parents[1]
 GENERALIST = REPO / "checkpoints" / "generalist" / "model.pt"
@@ -162,9 +164,9 @@ def nan_checkpoint(tmp_path_factory) -> Path:
 
 
 def test_checkpoint_with_nan_weights_is_refused(nan_checkpoint, tmp_path, capsys):
-    with pytest.raises(jobs.JobError, match="non-finite"):
-        jobs.read_checkpoint(nan_checkpoint)
-    jobs.read_checkpoint(GENERALIST)  # the shipped one is fine
+    with pytest.raises(JobError, match="non-finite"):
+        read_checkpoint(nan_checkpoint)
+    read_checkpoint(GENERALIST)  # the shipped one is fine
     run = tmp_path / "run"
     err = _fails("finetune", [*SMOKE, f"checkpoint={nan_checkpoint}", XI, f"hydra.run.dir={run}"], capsys)
     assert "non-finite" in err and not run.exists()
@@ -183,7 +185,7 @@ def test_evaluate_entry_point_refuses_nan_weights(nan_checkpoint, tmp_path):
 def test_a_non_finite_mean_return_is_not_written(tmp_path):
     target = tmp_path / "eval.json"
     for bad in (float("nan"), float("inf"), None):
-        with pytest.raises(jobs.JobError, match="not a finite number"):
+        with pytest.raises(JobError, match="not a finite number"):
             jobs.write_eval_json(target, {"mean_return": bad})
         assert not target.exists()
     jobs.write_eval_json(target, {"mean_return": 1.5})

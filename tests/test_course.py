@@ -10,7 +10,7 @@ from omegaconf import OmegaConf
 
 from codesign.config import compose_config
 from codesign.fitness import EnvCache, fitness_meta, role_config
-from parkour import api, jobs
+from parkour import api
 from parkour.course import course_config, describe, reward_source
 
 SMOKE = ["experiment=smoke", "env.num_envs=8"]

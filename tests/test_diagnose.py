@@ -13,7 +13,7 @@ import torch
 
 from envs import terrain as T
 from parkour import diagnose as D
-from parkour.jobs import JobError
+from parkour.errors import JobError
 
 ROOT = Path(__file__).resolve().parents[1]
 GENERALIST = ROOT / "checkpoints" / "generalist" / "model.pt"

@@ -15,7 +15,7 @@ import pytest
 from omegaconf import OmegaConf
 
 from parkour import api, distributed as D
-from parkour.jobs import JobError
+from parkour.errors import JobError
 
 REPO = Path(__file__).resolve().parents[1]
 TORCHRUN = Path(sys.executable).with_name("torchrun")

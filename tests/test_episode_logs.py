@@ -1,4 +1,4 @@
-"""Episode logs are averaged over episodes, not steps (parkour.jobs.episode_weighted_logs).
+"""Episode logs are averaged over episodes, not steps (parkour.runner.episode_weighted_logs).
 
 With env.reset_in_graph (the default on CUDA) the env logs every step, zeros where no episode ended; rsl-rl's logger
 alone would average those zeros in.
@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from envs.parkour_env import ParkourEnv
-from parkour.jobs import ParkourRunner, episode_weighted_logs
+from parkour.runner import ParkourRunner, episode_weighted_logs
 from parkour.train_cfg import build_train_cfg
 from tests.algo_helpers import algo_cfg
 from tests.synthetic_vec_env import PointMassVecEnv

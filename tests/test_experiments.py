@@ -15,6 +15,7 @@ from scipy import stats as sps
 from codesign.experiments import curves, dr_comparison, jump_ladder
 from codesign.experiments import common as C
 from codesign.experiments import stats as S
+from parkour.runlog import break_at_gaps, moving_average, read_curve
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -62,8 +63,8 @@ def test_curve_statistics():
     assert S.pct_gap(10.288, 10.0) == pytest.approx(2.88)
     assert S.pct_gap(9.8, 10.0) == pytest.approx(-2.0)
     assert math.isnan(S.pct_gap(1.0, 0.0))
-    assert np.allclose(S.moving_average([1, 2, 3, 4], 2), [1, 1.5, 2.5, 3.5])
-    assert np.allclose(S.moving_average([1, 2, 3], 1), [1, 2, 3])
+    assert np.allclose(moving_average([1, 2, 3, 4], 2), [1, 1.5, 2.5, 3.5])
+    assert np.allclose(moving_average([1, 2, 3], 1), [1, 2, 3])
     # r = 10 (1 - exp(-it / tau)) reaches 95 % of the way from r(0) = 0 to F at it = -tau ln(1 - 0.95 F / 10)
     its = np.arange(3000)
     for tau in (30.0, 600.0):
@@ -195,7 +196,7 @@ def test_curves_tensorboard_fallback_and_scalar_export(tmp_path, capsys):
             w.add_scalar("Loss/value", 1.0 / (it + 1), it)
         w.add_scalar("Training/mean_reward/time", 0.5 * it, 3 * it)  # rsl-rl: against elapsed seconds
     w.close()
-    its, v, src = curves.read_curve(run, "mean_reward", "Training/mean_reward")
+    its, v, src = read_curve(run, "mean_reward", "Training/mean_reward")
     assert src == "tensorboard" and its.tolist() == list(range(40)) and np.allclose(v, 0.5 * its)
     export = tmp_path / "csv"
     assert curves.main([str(run), "--labels", "tb run", "--export-csv", str(export), "--last-k", "10"]) == 0
@@ -207,7 +208,7 @@ def test_curves_tensorboard_fallback_and_scalar_export(tmp_path, capsys):
     by_s = list(csv.DictReader(open(export / "tb_run.scalars.time.csv")))
     assert [int(r["seconds"]) for r in by_s] == list(range(0, 120, 3))
     with pytest.raises(SystemExit, match="no tag"):
-        curves.read_curve(run, "mean_reward", "Train/nope")
+        read_curve(run, "mean_reward", "Train/nope")
 
 
 # ---------------------------------------------------------------------------------------------- tiny real runs
@@ -217,11 +218,12 @@ SMOKE = ["experiment=smoke"]
 @pytest.fixture(scope="module")
 def smoke_policies(tmp_path_factory):
     """The first and last checkpoints of a smoke pre-training (2 iterations, one checkpoint each): two policies."""
-    from parkour import api, jobs
+    from parkour import api
+    from parkour.checkpoints import list_checkpoints
 
     run = tmp_path_factory.mktemp("exp") / "pretrain"
     api.pretrain(api.load_config("pretrain", SMOKE + ["runner.save_interval=1"]), run)
-    ckpts = jobs.list_checkpoints(run)
+    ckpts = list_checkpoints(run)
     assert len(ckpts) >= 2, ckpts
     return ckpts[0], ckpts[-1]
 
@@ -295,8 +297,8 @@ def test_cli_argument_errors(tmp_path):
 
 def test_plotted_curve_breaks_where_iterations_are_missing():
     # a log that lost iterations 3-5 (rows lost before they were copied back) must not be bridged by a line
-    x, y = curves.break_at_gaps([0, 1, 2, 6, 7], [1.0, 2.0, 3.0, 7.0, 8.0])
+    x, y = break_at_gaps([0, 1, 2, 6, 7], [1.0, 2.0, 3.0, 7.0, 8.0])
     assert np.isnan(x[3]) and np.isnan(y[3])
     assert np.array_equal(x[~np.isnan(x)], [0, 1, 2, 6, 7]) and np.array_equal(y[~np.isnan(y)], [1, 2, 3, 7, 8])
-    x, y = curves.break_at_gaps(np.arange(5), np.arange(5.0))
+    x, y = break_at_gaps(np.arange(5), np.arange(5.0))
     assert not np.isnan(x).any() and len(y) == 5

@@ -20,6 +20,9 @@ import pytest
 import torch
 
 from parkour import api, cli, errors, jobs
+from parkour.checkpoints import list_checkpoints
+from parkour.errors import JobError
+from parkour.job_config import resume_overrides, with_xi
 
 REPO = Path(__file__).resolve().parents[1]
 SMOKE = ["experiment=smoke"]
@@ -41,7 +44,7 @@ def pretrained(tmp_path_factory):
 
 def test_pretrain_writes_run_dir(pretrained):
     run, out = pretrained
-    assert [p.name for p in jobs.list_checkpoints(run)] == ["model_0.pt", "model_1.pt"]
+    assert [p.name for p in list_checkpoints(run)] == ["model_0.pt", "model_1.pt"]
     assert list(run.glob("events.out.tfevents.*")), "no tensorboard events"
     assert (run / "exported" / "policy.pt").is_file() and (run / "exported" / "policy.onnx").is_file()
     cfg = (run / "config.yaml").read_text()
@@ -76,7 +79,7 @@ def test_final_checkpoint_only_spaced_progress_lines_and_verbose_library_output(
     cfg = api.load_config("pretrain", [*SMOKE, "runner.max_iterations=3", "runner.save_interval=0",
                                        "runner.progress_s=3600", "verbose=true"])
     out = api.pretrain(cfg, tmp_path / "run")
-    assert [p.name for p in jobs.list_checkpoints(tmp_path / "run")] == ["model_2.pt"]
+    assert [p.name for p in list_checkpoints(tmp_path / "run")] == ["model_2.pt"]
     assert out["checkpoint"].endswith("model_2.pt") and out["iterations"] == 3
     printed = capsys.readouterr().out
     assert "[pretrain] it 1/3" in printed and "[pretrain] it 3/3" in printed and "[pretrain] it 2/3" not in printed
@@ -104,7 +107,7 @@ def test_finetune_loads_actor_and_critic_not_optimizer_then_evaluate(pretrained,
     assert ckpt["optimizer_state_dict"]["state"], "pretrain checkpoint should carry Adam moments"
     xi = [1.2, 0.8, 1.1, 0.9]
     cfg = api.load_config("finetune", SMOKE)
-    cfg = jobs.with_xi(api._job_cfg(cfg, "finetune"), xi)
+    cfg = with_xi(api._job_cfg(cfg, "finetune"), xi)
     probe = _Probe()
     out = jobs.train(cfg, tmp_path / "ft", str(ckpt_path), overrides=[], callbacks=[probe])
     for k, v in ckpt["actor_state_dict"].items():
@@ -147,7 +150,7 @@ def test_resume_after_kill_continues_iteration_count(tmp_path):
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    last = jobs.list_checkpoints(run)[-1]
+    last = list_checkpoints(run)[-1]
     k = int(last.stem.split("_")[1])
     assert 2 <= k < 11, "the run should have been killed mid-way"
 
@@ -204,12 +207,12 @@ def test_resume_puts_every_robot_back_on_its_terrain_level(tmp_path, monkeypatch
 
 def test_resume_may_change_where_and_how_fast_but_not_what(tmp_path):
     (tmp_path / "overrides.json").write_text(json.dumps(["device=cuda:0", "env.num_envs=6144"]))
-    got = jobs.resume_overrides(tmp_path, ["resume=true", f"hydra.run.dir={tmp_path}", "device=cpu",
-                                           "cuda_tf32=false", "torch_threads=1", "env.num_envs=6144"])
+    got = resume_overrides(tmp_path, ["resume=true", f"hydra.run.dir={tmp_path}", "device=cpu",
+                                      "cuda_tf32=false", "torch_threads=1", "env.num_envs=6144"])
     assert got == ["env.num_envs=6144", "device=cpu", "cuda_tf32=false", "torch_threads=1"]
     for changes_the_run in ("env.num_envs=64", "algo.gamma_reg=0.9", "sim.iterations=4"):
-        with pytest.raises(jobs.JobError, match="would change it"):
-            jobs.resume_overrides(tmp_path, [changes_the_run])
+        with pytest.raises(JobError, match="would change it"):
+            resume_overrides(tmp_path, [changes_the_run])
 
 
 def _fails(job, args, capsys):
@@ -275,7 +278,7 @@ def test_ship_strips_the_optimizer_and_the_shipped_policy_fine_tunes(pretrained,
     assert text.rstrip().endswith("**Jump ladder** table here")
     assert (out / "config.yaml").is_file() and (out / "scalars.csv").read_text().startswith("step,wall_time,")
     # a shipped checkpoint is a fine-tuning start point (fresh optimizer), not a resume point
-    cfg = jobs.with_xi(api._job_cfg(api.load_config("finetune", SMOKE), "finetune"), [1.0, 1.0, 1.0, 1.0])
+    cfg = with_xi(api._job_cfg(api.load_config("finetune", SMOKE), "finetune"), [1.0, 1.0, 1.0, 1.0])
     res = jobs.train(cfg, tmp_path / "ft", str(out / "model.pt"), overrides=[])
     assert res["iterations"] == 2
     # ... and pre-training goes on from it: in a run dir as model_1.pt, resume=true continues its iteration count
@@ -285,7 +288,7 @@ def test_ship_strips_the_optimizer_and_the_shipped_policy_fine_tunes(pretrained,
     shutil.copy(out / "model.pt", cont / "model_1.pt")
     cfg = api._job_cfg(api.load_config("pretrain", [*SMOKE, "runner.max_iterations=3", "resume=true"]), "pretrain")
     res = jobs.train(cfg, cont)
-    assert res["iterations"] == 3 and [p.name for p in jobs.list_checkpoints(cont)] == ["model_1.pt", "model_2.pt"]
+    assert res["iterations"] == 3 and [p.name for p in list_checkpoints(cont)] == ["model_1.pt", "model_2.pt"]
     assert "optimizer_state_dict" in torch.load(cont / "model_2.pt", weights_only=False)
     # shipping that second leg with --earlier: its scalars follow the first leg's, and the card's time sums both
     two = ship.ship(cont, tmp_path / "two", None, "test CPU", [], earlier=out)
@@ -293,7 +296,7 @@ def test_ship_strips_the_optimizer_and_the_shipped_policy_fine_tunes(pretrained,
     assert steps == [0, 1, 2]
     legs = [ship.summary(run, 1)["training_s"], ship.summary(cont, 2)["training_s"]]
     assert f"{sum(legs):.0f} s collection" in (two / "MODEL_CARD.md").read_text() and legs[0] > 0
-    with pytest.raises(jobs.JobError, match="no model_"):
+    with pytest.raises(JobError, match="no model_"):
         ship.ship(tmp_path / "empty", tmp_path / "x", None, "cpu", [])
 
 
@@ -310,7 +313,7 @@ def test_sigterm_saves_the_last_iteration_and_a_second_one_is_ignored(tmp_path):
     out, _ = proc.communicate(timeout=120)
     assert proc.returncode == 130, out[-2000:]
     last_logged = json.loads((run / "progress.jsonl").read_text().splitlines()[-1])["it"]
-    assert jobs.list_checkpoints(run)[-1].name == f"model_{last_logged}.pt" and last_logged >= 2
+    assert list_checkpoints(run)[-1].name == f"model_{last_logged}.pt" and last_logged >= 2
     assert f"interrupted after iteration {last_logged}" in out
     assert (run / "exported" / "policy.pt").is_file()
 

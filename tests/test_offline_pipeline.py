@@ -95,7 +95,7 @@ def test_td3bc_pipeline_resumes_and_gives_an_evaluable_policy(generalist, tmp_pa
 def test_eat_policy_feeds_rewards_back_and_methods_check_the_checkpoint_kind(generalist, tmp_path):
     from codesign.offline import policy as policies
     from codesign.offline.dt import DTPolicy
-    from codesign.run import resolve_checkpoint
+    from codesign.checkpoints import resolve_checkpoint
     from parkour import api
 
     cfg_eat = _cfg(generalist, tmp_path / "eat", "offline.method=eat", "offline.expert_iterations=0",

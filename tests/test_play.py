@@ -78,10 +78,11 @@ def test_no_renderer_is_one_line_and_exit_2(tmp_path):
 
 
 def test_the_tile_played_is_named_by_its_type_when_none_is_given():
-    from parkour import jobs, play
+    from parkour import play
+    from parkour.job_config import compose_job
 
-    cfg, _ = jobs.compose_job("play", ["task=long_jump"])
+    cfg, _ = compose_job("play", ["task=long_jump"])
     assert play.tile(cfg, None, 2) == (2, 0, "gap")          # the task's first column, by name (frames.json, log)
-    cfg, _ = jobs.compose_job("play", [])
+    cfg, _ = compose_job("play", [])
     level, col, kind = play.tile(cfg, "step", 1)
     assert level == 1 and kind == "step" and col > 0

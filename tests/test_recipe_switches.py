@@ -17,7 +17,8 @@ from envs import rewards as R
 from envs import terrain as T
 from envs.parkour_env import ParkourEnv
 from envs.task_terms import read_state
-from parkour import jobs
+from parkour.checkpoints import adopt_checkpoint_layout
+from parkour.job_config import compose_job
 from tests.conf import group
 from tests.test_parkour_env import compose
 
@@ -126,24 +127,24 @@ def test_change_column_moves_robots_to_other_columns_at_episode_ends(p):
 
 
 def test_a_checkpoint_keeps_the_actor_inputs_it_was_trained_on():
-    cfg = jobs.compose_job("evaluate", ["checkpoint=x"])[0]
+    cfg = compose_job("evaluate", ["checkpoint=x"])[0]
     assert list(cfg.runner.obs_groups.actor) == ["policy", "privileged"]
     old = {"infos": {"obs_groups": {"actor": ["policy"], "critic": ["critic"]}}}
-    adopted = jobs.adopt_checkpoint_layout(cfg, old)
+    adopted = adopt_checkpoint_layout(cfg, old)
     assert list(adopted.runner.obs_groups.actor) == ["policy"]
     assert list(cfg.runner.obs_groups.actor) == ["policy", "privileged"]           # the caller's cfg is untouched
     same = {"infos": {"obs_groups": OmegaConf.to_container(cfg.runner.obs_groups)}}
-    assert jobs.adopt_checkpoint_layout(cfg, same) is cfg
+    assert adopt_checkpoint_layout(cfg, same) is cfg
 
 
 def test_a_checkpoint_keeps_the_network_widths_it_was_trained_with():
     # experiment=smoke's small networks against a checkpoint of other widths (e.g. the shipped generalist's)
-    cfg = jobs.compose_job("evaluate", ["checkpoint=x", "experiment=smoke"])[0]
+    cfg = compose_job("evaluate", ["checkpoint=x", "experiment=smoke"])[0]
     assert list(cfg.algo.actor.hidden_dims) == [32, 32]
     mlp = lambda *w: {f"mlp.{2 * i}.weight": torch.zeros(o, n) for i, (n, o) in enumerate(zip(w, w[1:]))}  # noqa: E731
     ckpt = {"actor_state_dict": {**mlp(10, 64, 48, 12), "obs_normalizer._mean": torch.zeros(1, 10)},
             "critic_state_dict": mlp(20, 32, 32, 1)}
-    adopted = jobs.adopt_checkpoint_layout(cfg, ckpt)
+    adopted = adopt_checkpoint_layout(cfg, ckpt)
     assert list(adopted.algo.actor.hidden_dims) == [64, 48] and list(adopted.algo.critic.hidden_dims) == [32, 32]
     assert list(cfg.algo.actor.hidden_dims) == [32, 32]                             # the caller's cfg is untouched
 
@@ -153,7 +154,7 @@ def test_the_actor_reads_the_groups_runner_obs_groups_names():
     [policy] only proprioception, scan and history; the critic reads [critic] either way."""
     from parkour.runner import build_runner
 
-    cfg = jobs.compose_job("pretrain", ["experiment=smoke", f"env.num_envs={N}"])[0]
+    cfg = compose_job("pretrain", ["experiment=smoke", f"env.num_envs={N}"])[0]
     env = ParkourEnv(cfg, "cpu")
     obs = env.get_observations()
     sizes = {}

@@ -15,7 +15,6 @@ from pathlib import Path
 import numpy as np
 
 from parkour.fileio import atomic_write_json
-from parkour.runlog import write_csv  # noqa: F401  (re-exported: moved to parkour.runlog)
 
 
 def load_settings(name: str) -> dict:
@@ -69,9 +68,10 @@ def build_env(cfg, xi):
     """An evaluation env for cfg (the task's fitness course where evaluate.course, as parkour.api.evaluate builds
     its own) with every robot of morphology xi (later evaluations set their own ξ in place)."""
     from parkour import jobs
+    from parkour.job_config import with_xi
     from parkour.course import course_config
 
-    return jobs.build_env(course_config(jobs.with_xi(cfg, xi)))
+    return jobs.build_env(course_config(with_xi(cfg, xi)))
 
 
 class EnvSnapshot:

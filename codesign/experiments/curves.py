@@ -19,9 +19,7 @@ from pathlib import Path
 
 from codesign.experiments import common as C
 from codesign.experiments import stats as S
-from parkour.runlog import (  # noqa: F401  (re-exported: the readers live with the run dir's logs)
-    _accumulator, _wide, break_at_gaps, export_scalars, plot, read_curve, read_progress, read_tensorboard,
-    training_seconds)
+from parkour.runlog import export_scalars, plot, read_curve, training_seconds, write_csv
 
 
 def summarize(labels, curves, last_k: int, frac: float, window: int, pairs, seconds=None) -> tuple[list, list]:
@@ -105,9 +103,9 @@ def main(argv: list[str] | None = None) -> int:
                  "", "", r["max"], r["converged_at"], r["train_s"]] for r in runs]
         rows += [["gap", g["run"], g["reference"], "", "", "", a.last_k, g["run_mean"], g["reference_mean"],
                   g["gap_pct"], "", "", ""] for g in gaps]
-        C.write_csv(csv_path, ["kind", "label", "reference", "source", "iterations", "points", "last_k",
-                               "last_k_mean", "reference_last_k_mean", "gap_pct", "max", "converged_at", "train_s"],
-                    rows)
+        write_csv(csv_path, ["kind", "label", "reference", "source", "iterations", "points", "last_k",
+                             "last_k_mean", "reference_last_k_mean", "gap_pct", "max", "converged_at", "train_s"],
+                  rows)
         print(f"[curves] {csv_path}")
     if a.export_csv:
         for lab, d in zip(labels, a.run_dirs):

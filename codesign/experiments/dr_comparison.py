@@ -24,6 +24,7 @@ import numpy as np
 
 from codesign.experiments import common as C
 from codesign.experiments import stats as S
+from parkour.runlog import write_csv
 
 
 def _identity(label, ckpt, j, xi) -> tuple:
@@ -145,7 +146,7 @@ def run(checkpoints: list[tuple[str, str]], num_morphologies: int, overrides: li
             e = rows[lab][j]
             r += [e["mean_return"], e["stderr"], e["goals_reached"], e["fall_rate"]]
         csv_rows.append(r)
-    C.write_csv(out_dir / "per_morphology.csv", header, csv_rows)
+    write_csv(out_dir / "per_morphology.csv", header, csv_rows)
     result = {**meta, "summary": summary, "fitness": {k: v.tolist() for k, v in fitness.items()},
               "timing": timing}
     C.write_json(out_dir / "results.json", result)

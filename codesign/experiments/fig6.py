@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from codesign.experiments import common as C
+from parkour.runlog import write_csv
 
 
 def _trained_cells(meta: dict) -> list[tuple[float, float]]:
@@ -85,8 +86,8 @@ def main(argv: list[str] | None = None) -> int:
     fig.savefig(a.out, dpi=120)
     plt.close(fig)
     csv_path = a.out.with_suffix(".csv")
-    C.write_csv(csv_path, ["panel", "task", "method", "cells", "mean", "min", "max", "mean_untrained_cells",
-                           "trained_cells"], rows)
+    write_csv(csv_path, ["panel", "task", "method", "cells", "mean", "min", "max", "mean_untrained_cells",
+                         "trained_cells"], rows)
     for r in rows:
         print(f"[fig6] {r[0]}: mean {r[4]} (min {r[5]}, max {r[6]}; untrained cells {r[7]})")
     print(f"[fig6] {a.out}\n[fig6] {csv_path}")

@@ -25,6 +25,7 @@ import numpy as np
 
 from codesign.experiments import common as C
 from codesign.experiments import stats as S
+from parkour.runlog import write_csv
 
 SUMMARY_KEYS = ("mean_return", "stderr", "goals_reached", "goal_fraction", "fall_rate", "mean_episode_length",
                 "obstacles_cleared", "farthest_gap", "highest_platform", "episodes")
@@ -109,9 +110,9 @@ def run(checkpoint: str, xis: np.ndarray, attempts: int, overrides: list[str], o
     rows = [[t, *r["xi"], g["value"], g["tiles"], g["reached"], g["cleared"], g["fell"], g["parked"],
              g["timed_out"], g["rate"], g["rate_tile"]]
             for t, rs in results.items() for r in rs for g in r["rungs"]]
-    C.write_csv(out_dir / "rungs.csv", ["task", "xi0", "xi1", "xi2", "xi3", "value_m", "tiles", "attempted",
-                                        "cleared", "fell", "parked", "timed_out", "rate", "rate_from_tile_start"],
-                rows)
+    write_csv(out_dir / "rungs.csv", ["task", "xi0", "xi1", "xi2", "xi3", "value_m", "tiles", "attempted",
+                                      "cleared", "fell", "parked", "timed_out", "rate", "rate_from_tile_start"],
+              rows)
     doc = {"checkpoint": str(checkpoint), "attempts": attempts, "overrides": list(overrides),
            "settings": {k: settings[k] for k in ("threshold", "min_attempts", "timeout_is_failure", "overrides")},
            "results": results}

@@ -7,7 +7,7 @@ import math
 import numpy as np
 from scipy import stats as sps
 
-from parkour.runlog import moving_average  # moved to parkour.runlog; still importable from here
+from parkour.runlog import moving_average
 
 
 def _finite(x) -> np.ndarray:

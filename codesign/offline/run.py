@@ -26,8 +26,8 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from codesign.config import check_values
 from codesign.offline.policy import KINDS
-from parkour.errors import sigterm_as_interrupt
 from codesign.space import CodesignError
+from parkour.errors import sigterm_as_interrupt
 
 IDENTITY = ("method", "task", "morphologies", "generalist", "expert_iterations", "collect_steps", "num_envs",
             "stochastic")
@@ -83,12 +83,13 @@ def claim(out_dir: Path, meta: dict, resume: bool) -> None:
 
 def _expert(cfg: DictConfig, xi, generalist: str, run_dir: Path, env, log) -> str:
     """The PPO expert of one morphology (the generalist itself when offline.expert_iterations = 0)."""
-    from parkour import api, jobs
+    from parkour import api
+    from parkour.checkpoints import list_checkpoints
 
     its = int(cfg.offline.expert_iterations)
     if its <= 0:
         return generalist
-    resume = bool(jobs.list_checkpoints(run_dir))
+    resume = bool(list_checkpoints(run_dir))
     if run_dir.exists() and not resume:  # killed before its first checkpoint: nothing to keep in our own dir
         shutil.rmtree(run_dir)
     ft = OmegaConf.merge(cfg, {"runner": {"max_iterations": its}, "resume": resume})
@@ -101,10 +102,11 @@ def _expert(cfg: DictConfig, xi, generalist: str, run_dir: Path, env, log) -> st
 
 def _collect(cfg: DictConfig, xi, expert: str, env) -> dict:
     from codesign.offline.collect import collect_shard
-    from parkour import jobs
+    from parkour.checkpoints import read_checkpoint
+    from parkour.runner import inference_policy
 
     env.set_morphology(np.asarray(xi, dtype=float))
-    policy = jobs.inference_policy(env, cfg, jobs.read_checkpoint(expert), expert)
+    policy = inference_policy(env, cfg, read_checkpoint(expert), expert)
     return collect_shard(env, policy, int(cfg.offline.collect_steps), bool(cfg.offline.stochastic))
 
 
@@ -112,18 +114,19 @@ def gather(cfg: DictConfig, out_dir: Path, generalist: str, xis: np.ndarray, log
     """Stages 1 and 2 for every morphology not yet recorded; one simulator for all of them."""
     from codesign.offline.dataset import save_shard
     from parkour import jobs
+    from parkour.job_config import configure_torch, seed_everything, with_xi
 
     shards = [out_dir / "shards" / f"m{k:02d}.pt" for k in range(len(xis))]
     todo = [k for k, p in enumerate(shards) if not p.exists()]
     if not todo:
         return shards
-    jobs.configure_torch(cfg)
-    jobs.seed_everything(int(cfg.seed))
-    env = jobs.build_env(jobs.with_xi(cfg, xis[todo[0]]))
+    configure_torch(cfg)
+    seed_everything(int(cfg.seed))
+    env = jobs.build_env(with_xi(cfg, xis[todo[0]]))
     for k in todo:
         t0 = time.perf_counter()
         xi = [float(v) for v in xis[k]]
-        expert = _expert(jobs.with_xi(cfg, xi), xi, generalist, out_dir / "experts" / f"m{k:02d}", env, log)
+        expert = _expert(with_xi(cfg, xi), xi, generalist, out_dir / "experts" / f"m{k:02d}", env, log)
         shard = _collect(cfg, xi, expert, env)
         shards[k].parent.mkdir(parents=True, exist_ok=True)
         save_shard(shard, shards[k])
@@ -159,7 +162,8 @@ def main_job(cfg: DictConfig, log=print) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     from envs.morphology import MorphologyError
-    from parkour import jobs
+    from parkour.errors import JobError, one_line
+    from parkour.job_config import compose_job
 
     argv = sys.argv[1:] if argv is None else list(argv)
     if any(a in ("-h", "--help") for a in argv):
@@ -168,13 +172,13 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         with sigterm_as_interrupt():  # SIGTERM stops like Ctrl-C: the learner saves
-            cfg, _ = jobs.compose_job("offline", argv)
+            cfg, _ = compose_job("offline", argv)
             with open_dict(cfg):
                 cfg.job = "offline"
             main_job(cfg)
         return 0
-    except (CodesignError, jobs.JobError, MorphologyError) as e:
-        print(f"codesign.offline: error: {jobs.one_line(e)}", file=sys.stderr)
+    except (CodesignError, JobError, MorphologyError) as e:
+        print(f"codesign.offline: error: {one_line(e)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("codesign.offline: interrupted; rerun the same command to resume", file=sys.stderr)

@@ -12,7 +12,7 @@ obs_groups:                    # asymmetric actor-critic: the env's obs groups p
   # The paper's policy pi(a_t | s_t) reads the whole state: x_t, m_t, h_t and the privileged e'_t (base velocity)
   # and e_t (mass, CoM, ξ, friction, motor strength), as EP's first-phase policy does: a design-conditioned
   # generalist (Online-PCODP) must know its legs. [policy] alone: proprioception, scan and history (deployable).
-  # A job that loads a checkpoint reads the actor's groups from it (parkour.jobs.adopt_checkpoint_layout).
+  # A job that loads a checkpoint reads the actor's groups from it (parkour.checkpoints.adopt_checkpoint_layout).
   actor: [policy, privileged]
   critic: [critic]
 export:
