@@ -18,8 +18,8 @@ import sys
 import time
 from pathlib import Path
 
-from codesign.config import compose_config
-from codesign.space import CodesignError
+from envs.config import compose
+from envs.errors import UserError
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     t_start = time.perf_counter()
     overrides = list(sys.argv[1:] if argv is None else argv)
     try:
-        base = compose_config("codesign", ["codesign=demo", "experiment=smoke", *overrides])
+        base = compose("codesign", ["codesign=demo", "experiment=smoke", *overrides])
         demo = base.codesign.demo
         stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
         root = (REPO_ROOT / str(demo.out_root) / stamp).resolve()
@@ -88,21 +88,16 @@ def main(argv: list[str] | None = None) -> int:
         cd_overrides = ["codesign=demo", "experiment=smoke", f"runner.max_iterations={int(demo.finetune_iterations)}",
                         f"env.num_envs={int(demo.num_envs)}", *extra, *overrides, f"checkpoint={ckpt}",
                         f"run_dir={root / 'codesign'}"]
-        cfg = compose_config("codesign", cd_overrides)
+        cfg = compose("codesign", cd_overrides)
         print(f"[demo] 2/3 co-design: {cfg.codesign.n_trials} trials on task={cfg.task.name} "
               f"({cfg.codesign.n_init} Sobol, then qLogNEI), {cfg.runner.max_iterations} fine-tune iterations "
               f"x {cfg.env.num_envs} robots each", flush=True)
         from codesign.run import run_codesign
 
         run_dir = run_codesign(cfg, overrides=cd_overrides)  # resumable: python -m codesign.run run_dir=...
-    except CodesignError as e:
+    except UserError as e:
         print(f"codesign.demo: error: {e}", file=sys.stderr)
         return 2
-    except Exception as e:  # a JobError from the training stack (bad checkpoint, config)
-        if type(e).__name__ == "JobError":
-            print(f"codesign.demo: error: {e}", file=sys.stderr)
-            return 2
-        raise
     print(f"[demo] 3/3 done in {time.perf_counter() - t_start:.0f} s")
     print(f"[demo] report: {run_dir / 'report.md'}")
     return 0

@@ -34,7 +34,8 @@ import traceback
 from pathlib import Path
 from typing import Callable
 
-from codesign.space import CodesignError
+from envs.errors import TrialError, UserError
+
 
 MODES = ("local", "submitit_local", "gpus", "slurm")
 TIMING_KEYS = ("finetune_s", "evaluate_s", "iterations", "checkpoint")
@@ -43,15 +44,6 @@ SLURM_KEYS = {"partition": "partition", "time_min": "time", "gpus_per_job": "gpu
               "cpus_per_task": "cpus_per_task", "account": "account", "qos": "qos", "constraint": "constraint",
               "job_name": "job_name", "setup": "setup", "signal_delay_s": "signal_delay_s",
               "exclude": "exclude"}
-
-
-class DispatchError(RuntimeError):
-    """A candidate job that failed or died; carries the timings the job reported (the record keeps them)."""
-
-    def __init__(self, msg: str, **timings):
-        super().__init__(msg)
-        for k, v in timings.items():
-            setattr(self, k, v)
 
 
 def run_job(fitness: Callable, xi, trial_dir: str) -> dict:
@@ -105,8 +97,8 @@ def slurm_parameters(slurm_cfg: dict) -> dict:
                 out["mem"] = f"{int(value)}GB"
             continue
         if key not in SLURM_KEYS:
-            raise CodesignError(f"codesign.dispatcher.slurm.{key} is not a known setting ({sorted(SLURM_KEYS)}, "
-                                "mem_gb, additional_parameters)")
+            raise UserError(f"codesign.dispatcher.slurm.{key} is not a known setting ({sorted(SLURM_KEYS)}, "
+                            "mem_gb, additional_parameters)")
         if value is not None and value != []:
             out[SLURM_KEYS[key]] = list(value) if key == "setup" else value
     return out
@@ -119,7 +111,7 @@ class SubmititDispatch:
     def __init__(self, inner: Callable, mode: str, *, timeout_min: float, gpus, gpus_per_job: int, slurm: dict,
                  results_timeout_s: float, poll_s: float):
         if mode not in MODES or mode == "local":
-            raise CodesignError(f"SubmititDispatch mode must be one of {MODES[1:]}, got {mode!r}")
+            raise UserError(f"SubmititDispatch mode must be one of {MODES[1:]}, got {mode!r}")
         self.inner, self.mode = inner, mode
         self.timeout_min = float(timeout_min)
         self.gpus_per_job = int(gpus_per_job)
@@ -130,8 +122,8 @@ class SubmititDispatch:
         if mode == "gpus":
             gpus = list(range(_cuda_count())) if gpus is None else [int(g) for g in gpus]
             if not gpus:
-                raise CodesignError("codesign.dispatch=gpus but no GPU is visible (set codesign.dispatcher.gpus or "
-                                    "use dispatch=submitit_local)")
+                raise UserError("codesign.dispatch=gpus but no GPU is visible (set codesign.dispatcher.gpus or "
+                                "use dispatch=submitit_local)")
             self.pool = GpuPool(gpus)
         self._live: set = set()
         self._lock = threading.Lock()
@@ -189,9 +181,9 @@ class SubmititDispatch:
                 raise DispatchCancelled(f"{self.mode} job {job.job_id} cancelled") from None
             elapsed = time.perf_counter() - t0
             tail = " | ".join(str(e).strip().splitlines()[-6:])[-1500:]
-            raise DispatchError(f"{self.mode} job {job.job_id} died without a result after {elapsed:.0f} s "
-                                f"(state {job.state}): {tail} (logs: {job.paths.stdout})",
-                                finetune_s=elapsed) from None
+            raise TrialError(f"{self.mode} job {job.job_id} died without a result after {elapsed:.0f} s "
+                             f"(state {job.state}): {tail} (logs: {job.paths.stdout})",
+                             finetune_s=elapsed) from None
         except BaseException:  # KeyboardInterrupt / SystemExit here: do not leave the job computing
             self._cancel(job)
             raise
@@ -200,8 +192,8 @@ class SubmititDispatch:
                 self._live.discard(job)
         if "__error__" in out:
             timings = {k: out.get(k) for k in TIMING_KEYS if k in out}
-            raise DispatchError(f"{out['__error__']} ({self.mode} job {job.job_id}, logs: {job.paths.stdout})",
-                                **timings)
+            raise TrialError(f"{out['__error__']} ({self.mode} job {job.job_id}, logs: {job.paths.stdout})",
+                             **timings)
         return out
 
     def cancel_all(self) -> None:
@@ -277,11 +269,11 @@ def check_device(cfg, mode: str, gpus_per_job: int) -> None:
     device = str(cfg.device)
     wants_gpu = mode == "gpus" or (mode in ("slurm", "submitit_local") and gpus_per_job >= 1)
     if wants_gpu and device not in ("cuda", "cuda:0"):
-        raise CodesignError(f"codesign.dispatch={mode} gives each candidate job its own GPU, visible as cuda:0: "
-                            f"pass device=cuda:0 (got device={device})")
+        raise UserError(f"codesign.dispatch={mode} gives each candidate job its own GPU, visible as cuda:0: "
+                        f"pass device=cuda:0 (got device={device})")
     if not wants_gpu and device.startswith("cuda"):
-        raise CodesignError(f"codesign.dispatch={mode} with no GPU per job (dispatcher.gpus_per_job="
-                            f"{gpus_per_job}) hides every GPU from the job, but device={device}")
+        raise UserError(f"codesign.dispatch={mode} with no GPU per job (dispatcher.gpus_per_job="
+                        f"{gpus_per_job}) hides every GPU from the job, but device={device}")
 
 
 def build_dispatch(cfg, inner: Callable) -> SubmititDispatch | None:
@@ -289,7 +281,7 @@ def build_dispatch(cfg, inner: Callable) -> SubmititDispatch | None:
     cd = cfg.codesign
     mode = str(cd.dispatch)
     if mode not in MODES:
-        raise CodesignError(f"codesign.dispatch must be one of {list(MODES)}, got {mode!r}")
+        raise UserError(f"codesign.dispatch must be one of {list(MODES)}, got {mode!r}")
     if mode == "local":
         return None
     from omegaconf import OmegaConf

@@ -1,10 +1,13 @@
-"""The real fitness of a morphology: fine-tune the generalist on ξ, then evaluate it (paper eq. 2).
+"""The real fitness of a morphology: the co-design method's policy for ξ, evaluated on the fitness course (paper
+eq. 4). The methods (``codesign.method``, METHODS):
 
 ``ours``          fine-tune from the pretrained checkpoint on ξ (parkour.api.finetune), evaluate the result.
 ``online_pcodp``  evaluate the pretrained ξ-conditioned generalist on ξ as it is (Online-PCODP, Bjelonic 2023).
 ``scratch``       standard training from scratch on ξ, then evaluate (the paper's "Standard Training"; costly).
 ``offline_pcodp`` evaluate a TD3-BC policy learned offline from experts' data (Chen 2023; ``python -m codesign.offline``).
 ``eat``           evaluate a ξ-conditioned Decision Transformer learned from the same kind of data (Yu 2023).
+
+A new method is one function registered with ``@method`` (docs/extending.md).
 
 A candidate runs in this process or in a child process (``codesign.candidate_mode``). In a child, a segfault, an
 out-of-memory kill or a hang (``codesign.candidate_timeout_s``) only fails that trial; the child dies with us
@@ -14,32 +17,89 @@ out-of-memory kill or a hang (``codesign.candidate_timeout_s``) only fails that 
 from __future__ import annotations
 
 import ctypes
+import importlib
 import json
 import os
 import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 
-from codesign.paths import REPO_ROOT
-from codesign.space import CodesignError
+from codesign.offline import policy as policies
+from codesign.offline.policy import KINDS, check_method_checkpoint
+from codesign.paths import REPO_ROOT, given_checkpoint
+from envs import warp_runtime
+from envs.errors import TrialError, UserError
+from parkour import api, jobs
 from parkour.course import course_config, describe, reward_source
-
-METHODS = ("ours", "online_pcodp", "scratch", "offline_pcodp", "eat")
-EVALUATE_ONLY = ("online_pcodp", "offline_pcodp", "eat")  # the checkpoint is evaluated on ξ as it is
+from parkour.job_config import seed_everything, validate_job_config, with_xi
 
 
-class CandidateError(RuntimeError):
-    """A candidate that failed; carries whatever timings it got so far so the record keeps them."""
 
-    def __init__(self, msg: str, **timings):
-        super().__init__(msg)
-        for k, v in timings.items():
-            setattr(self, k, v)
+@dataclass(frozen=True)
+class Method:
+    """A co-design method. ``policy(cfg, xi, checkpoint, run_dir, env)`` makes the policy a candidate is evaluated
+    with and returns parkour.api.finetune's result (checkpoint, iterations, interrupted); None: the method's
+    checkpoint is evaluated on ξ as it is. ``checkpoint``: what ``checkpoint=`` must be: "generalist" (an rsl-rl
+    policy), an offline learner's kind (codesign.offline.policy.KINDS), or None (the method takes none)."""
+
+    policy: Callable | None
+    checkpoint: str | None
+
+
+# codesign.method -> Method
+METHODS: dict[str, Method] = {}
+
+
+def method(name: str, checkpoint: str | None = "generalist"):
+    """Register the decorated ``policy`` function as co-design method ``name`` (Method)."""
+    def register(fn: Callable) -> Callable:
+        if name in METHODS:
+            raise ValueError(f"co-design method {name!r} is already registered")
+        METHODS[name] = Method(fn, checkpoint)
+        return fn
+    return register
+
+
+@method("ours")
+def ours(cfg: DictConfig, xi, checkpoint, run_dir: Path, env) -> dict:
+    """The pretrained generalist fine-tuned on ξ (actor and critic loaded, fresh optimizer)."""
+    return api.finetune(cfg, xi, checkpoint, run_dir, env=env)
+
+
+METHODS["online_pcodp"] = Method(None, "generalist")  # the generalist evaluated on every candidate as it is
+
+
+@method("scratch", checkpoint=None)
+def scratch(cfg: DictConfig, xi, checkpoint, run_dir: Path, env) -> dict:
+    """The paper's Standard Training: a policy trained from scratch on ξ."""
+    return api.finetune(cfg, xi, None, run_dir, env=env)
+
+
+# the offline models (python -m codesign.offline) evaluated on every candidate as they are
+METHODS["offline_pcodp"] = Method(None, KINDS["offline_pcodp"])
+METHODS["eat"] = Method(None, KINDS["eat"])
+
+
+def method_of(name: str) -> Method:
+    if name not in METHODS:
+        raise UserError(f"codesign.method must be one of {list(METHODS)}, got {name!r}")
+    return METHODS[name]
+
+
+def resolve_checkpoint(cfg: DictConfig, method: str) -> str | None:
+    """The checkpoint ``method`` takes (Method.checkpoint), as an absolute path, checked up front (an unreadable or
+    wrong kind of checkpoint would fail every trial); None for a method that takes none."""
+    kind = method_of(method).checkpoint
+    if kind is None:
+        return None
+    return check_method_checkpoint(given_checkpoint(cfg, method), method, kind)
 
 
 def role_config(cfg: DictConfig, role: str) -> DictConfig:
@@ -61,19 +121,14 @@ def check_candidate_configs(cfg: DictConfig, method: str, check_device: bool = T
     (parkour.job_config.validate_job_config: env sizes, iterations, seed, device, bounds), before the first
     candidate: a bad value would otherwise fail every trial in turn. ``check_device=False`` for candidates that run
     on other machines (codesign.dispatch=slurm)."""
-    from omegaconf import open_dict
-
-    from parkour.errors import JobError
-    from parkour.job_config import validate_job_config
-
-    for role in (["finetune"] if method in ("ours", "scratch") else []) + ["evaluate"]:
+    for role in (["finetune"] if method_of(method).policy is not None else []) + ["evaluate"]:
         job = role_config(cfg, role)
         with open_dict(job):
             job.job = role
         try:
             validate_job_config(job, check_device=check_device)
-        except JobError as e:
-            raise CodesignError(f"each candidate's {role}: {e}") from None
+        except UserError as e:
+            raise UserError(f"each candidate's {role}: {e}") from None
 
 
 def _scalar_items(d: dict) -> dict:
@@ -95,10 +150,6 @@ class EnvCache:
 
     def get(self, role: str, cfg: DictConfig, xi):
         if role not in self._envs:
-            from parkour import jobs
-            from parkour.job_config import with_xi
-            from parkour.job_config import seed_everything
-
             seed_everything(int(cfg.seed))  # as parkour.api does before its own build: same robots, same DR draws
             built = with_xi(cfg, xi)
             env = jobs.build_env(course_config(built) if role == "evaluate" else built)  # as api.evaluate builds it
@@ -115,33 +166,27 @@ def evaluate_candidate(cfg: DictConfig, xi: np.ndarray, method: str, checkpoint:
                        envs: EnvCache | None = None) -> dict:
     """Fine-tune (per method) and evaluate one ξ in this process. Returns the loop's result dict.
     ``envs``: reuse simulators across calls (in-process runs) instead of building two per candidate."""
-    from codesign.offline import policy as policies  # imported late: the loop and its tests never need the simulator
-    from envs import warp_runtime
-    from parkour import api, jobs
-
     compiled_before = warp_runtime.compile_stats()
 
     trial_dir = Path(trial_dir)
     xi_list = [float(v) for v in np.asarray(xi).ravel()]
     ft_s, iterations, policy = 0.0, 0, checkpoint
-    if method in ("ours", "scratch"):
+    make_policy = method_of(method).policy
+    if make_policy is not None:
         t0 = time.perf_counter()
         try:
             ft_cfg = role_config(cfg, "finetune")
             env = None if envs is None else envs.get("finetune", ft_cfg, xi_list)
-            ft = api.finetune(ft_cfg, xi_list, checkpoint if method == "ours" else None, trial_dir / "finetune",
-                              env=env)
+            ft = make_policy(ft_cfg, xi_list, checkpoint, trial_dir / "finetune", env)
         except Exception as e:
             if envs is not None:
                 envs.drop("finetune")
-            raise CandidateError(f"fine-tune failed: {type(e).__name__}: {e}", finetune_s=time.perf_counter() - t0) from e
+            raise TrialError(f"fine-tune failed: {type(e).__name__}: {e}", finetune_s=time.perf_counter() - t0) from e
         ft_s = time.perf_counter() - t0
         policy, iterations = str(ft["checkpoint"]), int(ft.get("iterations", 0))
         if ft.get("interrupted"):  # Ctrl-C / SIGTERM stopped the fine-tune early: a part-trained policy is no fitness
             return {"interrupted": True, "fitness": None, "iterations": iterations, "finetune_s": ft_s,
                     "evaluate_s": 0.0, "checkpoint": policy}
-    elif method not in EVALUATE_ONLY:
-        raise CodesignError(f"codesign.method must be one of {METHODS}, got {method!r}")
     t1 = time.perf_counter()
     try:
         ev_cfg = role_config(cfg, "evaluate")
@@ -151,8 +196,8 @@ def evaluate_candidate(cfg: DictConfig, xi: np.ndarray, method: str, checkpoint:
     except Exception as e:
         if envs is not None:
             envs.drop("evaluate")
-        raise CandidateError(f"evaluation failed: {type(e).__name__}: {e}", finetune_s=ft_s, iterations=iterations,
-                             checkpoint=policy, evaluate_s=time.perf_counter() - t1) from e
+        raise TrialError(f"evaluation failed: {type(e).__name__}: {e}", finetune_s=ft_s, iterations=iterations,
+                         checkpoint=policy, evaluate_s=time.perf_counter() - t1) from e
     ev_s = time.perf_counter() - t1
     compiled = warp_runtime.compile_stats().since(compiled_before)
     out = {"fitness": float(ev["mean_return"]), "stderr": ev.get("stderr"), "iterations": iterations,
@@ -165,8 +210,6 @@ def evaluate_candidate(cfg: DictConfig, xi: np.ndarray, method: str, checkpoint:
 
 
 def load_target(spec: str):
-    import importlib
-
     module, _, name = spec.partition(":")
     return getattr(importlib.import_module(module), name)
 
@@ -182,10 +225,9 @@ class ParkourFitness:
     def __init__(self, cfg: DictConfig, method: str, checkpoint: str | None, mode: str = "inprocess",
                  timeout_s: float | None = None, target: str = "codesign.fitness:evaluate_candidate",
                  reuse_env: bool = False):
-        if method not in METHODS:
-            raise CodesignError(f"codesign.method must be one of {METHODS}, got {method!r}")
+        method_of(method)
         if mode not in ("inprocess", "subprocess"):
-            raise CodesignError(f"codesign.candidate_mode must be inprocess or subprocess, got {mode!r}")
+            raise UserError(f"codesign.candidate_mode must be inprocess or subprocess, got {mode!r}")
         self.cfg, self.method, self.checkpoint, self.mode = cfg, method, checkpoint, mode
         self.timeout_s = float(timeout_s) if timeout_s else None
         self.target = target  # "module:function" with evaluate_candidate's signature (tests point it elsewhere)
@@ -218,8 +260,8 @@ class ParkourFitness:
             except subprocess.TimeoutExpired:
                 os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait()
-                raise CandidateError(f"candidate timed out after {self.timeout_s:g} s (log: {log})",
-                                     finetune_s=time.perf_counter() - t0) from None
+                raise TrialError(f"candidate timed out after {self.timeout_s:g} s (log: {log})",
+                                 finetune_s=time.perf_counter() - t0) from None
             except BaseException:  # KeyboardInterrupt / SystemExit: do not leave the child training
                 os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait()
@@ -228,9 +270,9 @@ class ParkourFitness:
             err = result.with_name("error.json")
             if err.exists():  # the child caught the exception and said what it was
                 info = json.loads(err.read_text())
-                raise CandidateError(f"{info.pop('error')} (log: {log})", **info)
+                raise TrialError(f"{info.pop('error')} (log: {log})", **info)
             tail = log.read_text(errors="replace").strip().splitlines()[-6:]
             how = f"killed by signal {-rc}" if rc < 0 else f"exited with {rc}"
-            raise CandidateError(f"candidate process {how}: " + " | ".join(tail)[-1500:] + f" (log: {log})",
-                                 finetune_s=time.perf_counter() - t0)
+            raise TrialError(f"candidate process {how}: " + " | ".join(tail)[-1500:] + f" (log: {log})",
+                             finetune_s=time.perf_counter() - t0)
         return json.loads(result.read_text())

@@ -18,14 +18,16 @@ from typing import Callable
 import numpy as np
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from codesign.config import check_values, cli_main, compose_config
-from codesign.fitness import ParkourFitness, check_candidate_configs
+from codesign.config import check_values, cli_main
+from codesign.fitness import ParkourFitness, check_candidate_configs, resolve_checkpoint
 from codesign.grid import cell_xi, grid_values
 from codesign.loop import CodesignLoop, LoopSettings
+from codesign.paths import checkpoint_path
 from codesign.record import TrialRecord, finished_trials, load_run
-from codesign.checkpoints import checkpoint_path, resolve_checkpoint
 from codesign.run import task_name
-from codesign.space import CodesignError, SearchSpace
+from codesign.space import SearchSpace
+from envs.config import compose
+from envs.errors import UserError
 from parkour.fileio import atomic_open
 
 IDENTITY = ("task", "bounds", "method", "xi_names", "grid", "checkpoint")
@@ -131,12 +133,12 @@ def write_outputs(out_dir: Path, title: str | None = None) -> tuple[Path, Path]:
 
 def _evaluate_method(checkpoint) -> str:
     """online_pcodp for a PPO generalist; offline_pcodp / eat for a model of python -m codesign.offline (Fig. 6(b, c))."""
-    from codesign.offline.policy import METHOD_OF, OfflineCheckpointError, read_offline
+    from codesign.offline.policy import METHOD_OF, read_offline
 
     path = checkpoint_path(checkpoint) if checkpoint else None
     try:
         ck = read_offline(path) if path is not None and path.is_file() else None
-    except OfflineCheckpointError:
+    except UserError:
         ck = None  # resolve_checkpoint says what is wrong with it
     return "online_pcodp" if ck is None else METHOD_OF[ck["offline_kind"]]
 
@@ -163,7 +165,7 @@ def run_heatmap(cfg: DictConfig, fitness: Callable | None = None, log: Callable[
     n_cells = len(values) ** 2
     workers = int(hm.workers)
     if workers > 1 and str(hm.candidate_mode) != "subprocess":
-        raise CodesignError("heatmap.workers > 1 needs heatmap.candidate_mode=subprocess")
+        raise UserError("heatmap.workers > 1 needs heatmap.candidate_mode=subprocess")
     with TrialRecord(out_dir, meta, resume=bool(cfg.resume), identity_keys=IDENTITY) as record:
         log(f"[heatmap] {n_cells} cells, task={meta['task']} policy={checkpoint} "
             f"({'fine-tuned per cell' if finetune else 'as is'}) -> {out_dir}")
@@ -179,7 +181,7 @@ def run_heatmap(cfg: DictConfig, fitness: Callable | None = None, log: Callable[
 def main(argv: list[str] | None = None) -> int:
     """Composed with Hydra's compose API, as codesign.run: bad input is one line on stderr and exit status 2."""
     return cli_main("codesign.heatmap", "heatmap", __doc__, argv,
-                    lambda args: run_heatmap(compose_config("heatmap", args)),
+                    lambda args: run_heatmap(compose("heatmap", args)),
                     "rerun the same command to resume (cells in flight stay pending)")
 
 

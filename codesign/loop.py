@@ -25,6 +25,7 @@ import numpy as np
 from codesign import bo
 from codesign.record import TrialRecord
 from codesign.space import SearchSpace
+from envs.errors import UserError
 
 # Keys of a fitness result that get their own field in the trial line; everything else goes under "eval".
 RESULT_KEYS = ("fitness", "stderr", "iterations", "finetune_s", "evaluate_s", "checkpoint")
@@ -54,11 +55,9 @@ class LoopSettings:
     retry_failed: bool  # a resumed run first re-runs the trials that failed (same ξ, next attempt)
 
     def check(self) -> "LoopSettings":
-        from codesign.space import CodesignError
-
         if self.n_trials < 1 or self.n_init < 1 or self.q < 1 or self.workers < 1:
-            raise CodesignError(f"n_trials, n_init, q, workers must be >= 1 (got {self.n_trials}, {self.n_init}, "
-                                f"{self.q}, {self.workers})")
+            raise UserError(f"n_trials, n_init, q, workers must be >= 1 (got {self.n_trials}, {self.n_init}, "
+                            f"{self.q}, {self.workers})")
         return self
 
 
@@ -232,11 +231,9 @@ class CodesignLoop:
                 break
             streak += 1
         if streak >= limit:
-            from codesign.space import CodesignError
-
             last = (fin[-1].get("error") or "?").splitlines()[0]
-            raise CodesignError(f"{streak} trials in a row failed, stopping (last error: {last}); fix the cause and "
-                                f"rerun to resume {self.record.run_dir}")
+            raise UserError(f"{streak} trials in a row failed, stopping (last error: {last}); fix the cause and "
+                            f"rerun to resume {self.record.run_dir}")
 
 
 def _fmt(xi) -> str:

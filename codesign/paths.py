@@ -7,7 +7,8 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from codesign.space import CodesignError
+from envs.errors import UserError
+
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -25,8 +26,8 @@ def given_checkpoint(cfg: DictConfig, method: str) -> Path:
     """cfg.checkpoint as an existing path (codesign.method=``method`` needs one)."""
     ckpt = cfg.get("checkpoint")
     if not ckpt:
-        raise CodesignError(f"codesign.method={method} needs checkpoint=PATH to the pretrained generalist")
+        raise UserError(f"codesign.method={method} needs checkpoint=PATH to the pretrained generalist")
     path = checkpoint_path(ckpt)
     if not path.is_file():
-        raise CodesignError(f"checkpoint {path} does not exist")
+        raise UserError(f"checkpoint {path} does not exist")
     return path

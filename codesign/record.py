@@ -20,7 +20,8 @@ import os
 import warnings
 from pathlib import Path
 
-from codesign.space import CodesignError
+from envs.errors import UserError
+
 
 RECORD_NAME = "trials.jsonl"
 FORMAT_VERSION = 1
@@ -68,21 +69,21 @@ def read_record(path: Path) -> tuple[dict | None, list[dict], int]:
             if i == len(lines) - 1 and not tail:
                 torn = len(raw) + 1
                 break
-            raise CodesignError(f"{path}: line {i + 1} is not valid JSON (record damaged; not a torn last line)") from None
+            raise UserError(f"{path}: line {i + 1} is not valid JSON (record damaged; not a torn last line)") from None
     if torn:
         warnings.warn(f"{path}: ignoring a torn last line ({torn} bytes) left by an interrupted write", TornRecordWarning,
                       stacklevel=2)
     meta = None
     if events:
         if events[0].get("type") != "meta":
-            raise CodesignError(f"{path}: first line is not a co-design meta record; not a co-design record")
+            raise UserError(f"{path}: first line is not a co-design meta record; not a co-design record")
         meta, events = events[0], events[1:]
         dim = len(meta.get("xi_names") or ()) or None
         for e in events:  # a ξ of another length would crash the GP and the report much later
             xi = e.get("xi")
             if dim is not None and xi is not None and (not isinstance(xi, list) or len(xi) != dim):
-                raise CodesignError(f"{path}: the {e.get('type')} line of trial {e.get('trial')} has ξ={xi}, this "
-                                    f"record's morphologies have {dim} values (record damaged)")
+                raise UserError(f"{path}: the {e.get('type')} line of trial {e.get('trial')} has ξ={xi}, this "
+                                f"record's morphologies have {dim} values (record damaged)")
     return meta, events, torn
 
 
@@ -107,7 +108,7 @@ class TrialRecord:
             fcntl.flock(self._lock_fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(self._lock_fd)
-            raise CodesignError(f"another co-design process is using {self.run_dir}") from None
+            raise UserError(f"another co-design process is using {self.run_dir}") from None
         try:
             self._open(meta, resume)
         except BaseException:
@@ -119,25 +120,25 @@ class TrialRecord:
         if self.path.exists() and self.path.stat().st_size > 0:
             old, events, torn = read_record(self.path)
             if old is None:
-                raise CodesignError(f"{self.path} holds no meta record; refusing to append to it")
+                raise UserError(f"{self.path} holds no meta record; refusing to append to it")
             for key in self.identity_keys:
                 if not _same(old.get(key), meta.get(key)):
-                    raise CodesignError(
+                    raise UserError(
                         f"{self.path} is a record for {key}={old.get(key)!r}, this run has {key}={meta.get(key)!r}; "
                         "choose another run_dir (nothing was changed)"
                     )
             if not resume:
-                raise CodesignError(f"{self.path} already holds {len(events)} events; pass resume=true to continue "
-                                    "it or choose another run_dir (nothing was changed)")
+                raise UserError(f"{self.path} already holds {len(events)} events; pass resume=true to continue "
+                                "it or choose another run_dir (nothing was changed)")
             if torn:
                 self._set_aside_torn_tail(torn)
             self.meta, self.events = old, events
         else:
             trials = self.run_dir / "trials"
             if trials.is_dir() and any(trials.iterdir()):  # a lost or emptied record: the trials would be redone
-                raise CodesignError(f"{self.run_dir} holds trial directories ({trials}) but no record "
-                                    f"({RECORD_NAME} is missing or empty); move them away or choose another run_dir "
-                                    "(nothing was changed)")
+                raise UserError(f"{self.run_dir} holds trial directories ({trials}) but no record "
+                                f"({RECORD_NAME} is missing or empty); move them away or choose another run_dir "
+                                "(nothing was changed)")
             self.meta = {"type": "meta", "version": FORMAT_VERSION, "created": now_iso(), **meta}
             self._append_line(self.meta)
             dfd = os.open(self.run_dir, os.O_RDONLY)  # make the new file's directory entry durable too
@@ -233,8 +234,8 @@ def load_run(run_dir: Path) -> tuple[dict, list[dict]]:
     """Read-only view for reports: (meta, events)."""
     path = Path(run_dir) / RECORD_NAME
     if not path.exists():
-        raise CodesignError(f"{path} does not exist; not a co-design run dir")
+        raise UserError(f"{path} does not exist; not a co-design run dir")
     meta, events, _ = read_record(path)
     if meta is None:
-        raise CodesignError(f"{path} is empty")
+        raise UserError(f"{path} is empty")
     return meta, events

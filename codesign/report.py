@@ -18,8 +18,9 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from codesign.record import finished_trials, load_run, pending_trials
-from codesign.space import CodesignError, SearchSpace
+from codesign.space import SearchSpace
 from envs.config import compose
+from envs.errors import UserError, one_line
 from parkour.course import summary_line
 from parkour.fileio import atomic_write_text
 
@@ -297,14 +298,12 @@ def write_video(run_dir: Path, overrides=(), log=print) -> dict:
     """best_vs_nominal.mp4 / .gif / _strip.png in run_dir: the best candidate with its policy (left) and the nominal
     robot with the run's generalist (right), each alone on the same tile of the task's first column (parkour.play,
     conf/play.yaml; ``overrides`` of it, e.g. play.level=6), and a link to them in report.md."""
-    from parkour.errors import JobError, one_line
-    from parkour.job_config import compose_job
     from parkour import play as P
 
     meta, events = load_run(Path(run_dir))
     best = summarize(meta, events)["best"]
     if best is None:
-        raise CodesignError(f"{run_dir}: no finished trial to show")
+        raise UserError(f"{run_dir}: no finished trial to show")
     task = str(meta.get("task"))
     # on the course the fitness ran on (play.tile_type null: the task's first column, long_jump: gaps)
     common = [f"task={task}", "evaluate.course=true", *overrides]
@@ -314,11 +313,11 @@ def write_video(run_dir: Path, overrides=(), log=print) -> dict:
     for k, (ckpt, xi, label) in enumerate(shown):
         label = f"{label}, xi = {[round(float(v), 2) for v in xi]}"
         try:
-            cfg, _ = compose_job("play", [f"checkpoint={ckpt}", f"play.xi=[{list(map(float, xi))}]", *common,
-                                          f"play.colour_offset={k}", f"play.label='{label}'"])
+            cfg, _ = compose("play", [f"checkpoint={ckpt}", f"play.xi=[{list(map(float, xi))}]", *common,
+                                      f"play.colour_offset={k}", f"play.label='{label}'"], run_dir=True)
             recs.append(P.record(cfg))
-        except (JobError, P.render.RenderError) as e:
-            raise CodesignError(f"video: {one_line(e)}") from None
+        except UserError as e:
+            raise UserError(f"video: {one_line(e)}") from None
     out = P.write(P.side_by_side(recs), cfg.play, Path(run_dir), stem="best_vs_nominal")
     report = Path(run_dir) / "report.md"
     if report.is_file() and "best_vs_nominal" not in report.read_text():
@@ -343,7 +342,7 @@ def main(argv=None) -> int:
         out = write_report(args.run_dir)
         if args.video:
             write_video(args.run_dir, args.play_overrides)
-    except CodesignError as e:
+    except UserError as e:
         print(f"codesign.report: error: {e}", file=sys.stderr)
         return 2
     print(out)

@@ -21,13 +21,14 @@ from typing import Callable
 
 from omegaconf import DictConfig, OmegaConf
 
-from codesign.checkpoints import resolve_checkpoint
-from codesign.config import check_values, cli_main, compose_config
+from codesign.config import check_values, cli_main
 from codesign.dispatch import build_dispatch
-from codesign.fitness import METHODS, ParkourFitness, check_candidate_configs, fitness_meta
+from codesign.fitness import ParkourFitness, check_candidate_configs, fitness_meta, method_of, resolve_checkpoint
 from codesign.loop import CodesignLoop, LoopSettings
 from codesign.record import TrialRecord
-from codesign.space import CodesignError, SearchSpace
+from codesign.space import SearchSpace
+from envs.config import compose
+from envs.errors import UserError
 
 OVERRIDES_NAME = "overrides.json"
 
@@ -36,7 +37,7 @@ def task_name(cfg: DictConfig) -> str:
     task = cfg.get("task") or {}
     name = task.get("name") if hasattr(task, "get") else None
     if not name:
-        raise CodesignError("config has no task.name; compose a task group (task=long_jump|high_jump|parkour)")
+        raise UserError("config has no task.name; compose a task group (task=long_jump|high_jump|parkour)")
     return str(name)
 
 
@@ -44,7 +45,7 @@ def _integer(cfg: DictConfig, key: str) -> int:
     """cfg's value at the dotted ``key``, which must be an integer."""
     value = OmegaConf.select(cfg, key)
     if isinstance(value, bool) or not isinstance(value, int):
-        raise CodesignError(f"{key} must be an integer, got {value!r}")
+        raise UserError(f"{key} must be an integer, got {value!r}")
     return value
 
 
@@ -54,8 +55,7 @@ def prepare(cfg: DictConfig, real_candidates: bool = True):
     check_values(cfg)  # every numeric key, before the integer-only reads below
     cd = cfg.codesign
     method = str(cd.method)
-    if method not in METHODS:
-        raise CodesignError(f"codesign.method must be one of {list(METHODS)}, got {method!r}")
+    method_of(method)
     space = SearchSpace.from_bounds(cfg.morphology.bounds, limits=cd.limits)
     settings = LoopSettings(n_trials=_integer(cfg, "codesign.n_trials"), n_init=_integer(cfg, "codesign.n_init"),
                             q=_integer(cfg, "codesign.q"), workers=_integer(cfg, "codesign.workers"),
@@ -67,7 +67,7 @@ def prepare(cfg: DictConfig, real_candidates: bool = True):
         settings.workers = max(settings.workers, settings.q)
     elif settings.workers > 1 and str(cd.candidate_mode) != "subprocess":
         # two fine-tunes in one process would share torch / Warp state across threads
-        raise CodesignError("codesign.workers > 1 needs codesign.candidate_mode=subprocess")
+        raise UserError("codesign.workers > 1 needs codesign.candidate_mode=subprocess")
     if real_candidates:  # the fine-tune / evaluation jobs each candidate runs (not an injected fitness)
         check_candidate_configs(cfg, method, check_device=str(cd.dispatch) != "slurm")
     checkpoint = resolve_checkpoint(cfg, method)
@@ -135,7 +135,7 @@ def resume_config(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, li
         return cfg, overrides
     saved = json.loads(saved_path.read_text())
     print(f"[codesign] resuming {saved_path.parent} with its saved overrides {saved} + {overrides}")
-    return compose_config("codesign", [*saved, *overrides]), overrides
+    return compose("codesign", [*saved, *overrides]), overrides
 
 
 def task_overrides(argv: list[str]) -> list[str]:
@@ -147,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
     """Composed with Hydra's compose API rather than ``@hydra.main``, so that bad input (an unknown override
     included) is one line on stderr and exit status 2, as in the parkour jobs."""
     def body(args):
-        cfg, overrides = resume_config(compose_config("codesign", args), task_overrides(args))
+        cfg, overrides = resume_config(compose("codesign", args), task_overrides(args))
         run_codesign(cfg, overrides=overrides)
 
     return cli_main("codesign", "codesign", __doc__, argv, body,

@@ -10,11 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from envs.morphology import XI_NAMES, MorphologyError, validate_bounds, validate_xi
-
-
-class CodesignError(ValueError):
-    """Bad input to the co-design tools; its message is printed as one line and the process exits non-zero."""
+from envs.errors import UserError
+from envs.morphology import XI_NAMES, validate_bounds, validate_xi
 
 
 @dataclass(frozen=True)
@@ -28,13 +25,10 @@ class SearchSpace:
         """Bounds must be valid for the template *and* inside the range the generalist was pre-trained on
         (``limits``: codesign.limits, morphology.xi_range by default): outside it the ξ-conditioned policy would be
         extrapolating."""
-        try:
-            lo, hi = validate_bounds(bounds)
-        except MorphologyError as e:
-            raise CodesignError(str(e)) from None
+        lo, hi = validate_bounds(bounds)
         llo, lhi = (float(v) for v in limits)
         if lo < llo - 1e-9 or hi > lhi + 1e-9:
-            raise CodesignError(
+            raise UserError(
                 f"co-design bounds [{lo:g}, {hi:g}] lie outside the template limits [{llo:g}, {lhi:g}] "
                 "the generalist is pre-trained on"
             )
@@ -57,7 +51,4 @@ class SearchSpace:
         return self.lo + u * (self.hi - self.lo)
 
     def validate(self, xi) -> np.ndarray:
-        try:
-            return validate_xi(xi, self.bounds)
-        except MorphologyError as e:
-            raise CodesignError(str(e)) from None
+        return validate_xi(xi, self.bounds)

@@ -14,11 +14,9 @@ from hydra.errors import HydraException
 from omegaconf import DictConfig, OmegaConf, open_dict
 from omegaconf.errors import OmegaConfBaseException
 
+from envs.errors import UserError
+
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
-
-
-class ConfigError(ValueError):
-    """A config that cannot be composed (unknown file, group option or key; a malformed override): one line."""
 
 
 _UNKNOWN_KEY = re.compile(r"Could not override '([^']+)'")
@@ -82,7 +80,7 @@ def compose(name: str | None, overrides=(), *, run_dir: bool = False) -> DictCon
             cfg = hydra_compose(config_name=name, overrides=overrides, return_hydra_config=run_dir)
             where = Path(str(cfg.hydra.run.dir)) if run_dir else None
         except (HydraException, OmegaConfBaseException) as e:
-            raise ConfigError(_explained(" ".join(str(e).split()), name, overrides)) from None
+            raise UserError(_explained(" ".join(str(e).split()), name, overrides)) from None
     OmegaConf.set_readonly(cfg, False)
     if run_dir:
         with open_dict(cfg):

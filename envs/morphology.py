@@ -26,6 +26,7 @@ import numpy as np
 import yourdfpy
 
 from envs.config import compose
+from envs.errors import UserError
 
 LEGS = ("FL", "FR", "RL", "RR")
 XI_NAMES = ("front_thigh", "front_shank", "hind_thigh", "hind_shank")
@@ -34,10 +35,6 @@ JOINTS_PER_LEG = ("hip", "thigh", "calf")
 # the knee's range can fold): bounds from config must stay inside it.
 PHYSICAL_LIMITS = (0.3, 2.0)
 TEMPLATE_PATH = Path(__file__).resolve().parents[1] / "urdf_templates" / "quadruped.urdf"
-
-
-class MorphologyError(ValueError):
-    """A ξ that is not four numbers, or lies outside its bounds."""
 
 
 @dataclass(frozen=True)
@@ -121,26 +118,26 @@ def template(path: str | Path = TEMPLATE_PATH) -> Template:
 
 
 def validate_xi(xi, bounds) -> np.ndarray:
-    """Return ξ as a float array of shape (4,), or raise MorphologyError naming the bounds (cfg.morphology.bounds,
+    """Return ξ as a float array of shape (4,), or raise UserError naming the bounds (cfg.morphology.bounds,
     or PHYSICAL_LIMITS for what the template can build)."""
     arr = _as_array(xi)
     if arr.shape != (len(XI_NAMES),):
-        raise MorphologyError(f"ξ must be four numbers {XI_NAMES}, got {arr.size}")
+        raise UserError(f"ξ must be four numbers {XI_NAMES}, got {arr.size}")
     return validate_xi_batch(arr[None], bounds)[0]
 
 
 def validate_xi_batch(xi, bounds) -> np.ndarray:
-    """ξ of N robots as a float array (N, 4), each inside ``bounds``, or raise MorphologyError."""
+    """ξ of N robots as a float array (N, 4), each inside ``bounds``, or raise UserError."""
     lo, hi = validate_bounds(bounds)
     arr = _as_array(xi)
     if arr.ndim != 2 or arr.shape[1] != len(XI_NAMES):
-        raise MorphologyError(f"ξ must be four numbers {XI_NAMES} per robot, got shape {arr.shape}")
+        raise UserError(f"ξ must be four numbers {XI_NAMES} per robot, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise MorphologyError("ξ must be finite numbers")
+        raise UserError("ξ must be finite numbers")
     bad = (arr < lo - 1e-9) | (arr > hi + 1e-9)
     if bad.any():
         row, col = np.argwhere(bad)[0]
-        raise MorphologyError(f"ξ {XI_NAMES[col]} = {arr[row, col]:g} is outside the bounds [{lo:g}, {hi:g}]")
+        raise UserError(f"ξ {XI_NAMES[col]} = {arr[row, col]:g} is outside the bounds [{lo:g}, {hi:g}]")
     return arr
 
 
@@ -154,12 +151,12 @@ def validate_bounds(bounds) -> tuple[float, float]:
     try:
         lo, hi = (float(b) for b in bounds)
     except (TypeError, ValueError):
-        raise MorphologyError(f"morphology bounds must be two numbers [low, high], got {bounds!r}") from None
+        raise UserError(f"morphology bounds must be two numbers [low, high], got {bounds!r}") from None
     plo, phi = PHYSICAL_LIMITS
     if not lo < hi:
-        raise MorphologyError(f"morphology bounds [{lo:g}, {hi:g}] are inverted or empty")
+        raise UserError(f"morphology bounds [{lo:g}, {hi:g}] are inverted or empty")
     if lo < plo or hi > phi:
-        raise MorphologyError(f"morphology bounds [{lo:g}, {hi:g}] exceed the template's physical limits [{plo:g}, {phi:g}]")
+        raise UserError(f"morphology bounds [{lo:g}, {hi:g}] exceed the template's physical limits [{plo:g}, {phi:g}]")
     return lo, hi
 
 
@@ -167,7 +164,7 @@ def _as_array(xi) -> np.ndarray:
     try:
         return np.asarray(list(xi) if not hasattr(xi, "shape") else xi, dtype=np.float64)
     except (TypeError, ValueError):
-        raise MorphologyError(f"ξ must be four numbers {XI_NAMES}, got {xi!r}") from None
+        raise UserError(f"ξ must be four numbers {XI_NAMES}, got {xi!r}") from None
 
 
 def leg_scales(xi) -> tuple[np.ndarray, np.ndarray]:
@@ -355,8 +352,8 @@ def main(argv=None) -> int:
         args.bounds = [float(v) for v in compose("morphology/default").bounds]
     try:
         xi = validate_xi([float(v) for v in args.xi], args.bounds)
-    except ValueError as err:  # float() of a non-number, or MorphologyError
-        print(f"error: {err if isinstance(err, MorphologyError) else 'ξ must be four numbers'} "
+    except ValueError as err:  # float() of a non-number, or UserError
+        print(f"error: {err if isinstance(err, UserError) else 'ξ must be four numbers'} "
               f"(bounds [{args.bounds[0]:g}, {args.bounds[1]:g}] for each of {', '.join(XI_NAMES)})", file=sys.stderr)
         return 2
     if Path(args.out).is_dir():

@@ -16,6 +16,8 @@ from dataclasses import dataclass  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from envs.errors import UserError
+
 BOX, SPHERE, CAPSULE = 7, 3, 4          # newton.GeoType values of the shapes the robot and the terrain use
 PALETTE = np.array([[0.85, 0.33, 0.10], [0.00, 0.45, 0.74], [0.47, 0.67, 0.19], [0.49, 0.18, 0.56],
                     [0.93, 0.69, 0.13], [0.30, 0.75, 0.93]])
@@ -30,10 +32,6 @@ def terrain_rgb(top: float) -> np.ndarray:
     """(3,) colour of a terrain box whose top is at height ``top`` [m]: higher tops lighter."""
     shade = 0.62 + 0.25 * np.clip(top, -1, 1)
     return np.array([shade, shade * 0.97, shade * 0.92])
-
-
-class RenderError(RuntimeError):
-    """No offscreen OpenGL context could be made (no EGL / OSMesa library)."""
 
 
 @dataclass
@@ -73,13 +71,13 @@ def _xml(floor: float) -> str:
 </mujoco>"""
 
 
-def _no_renderer(e: Exception) -> RenderError:
-    return RenderError(f"no offscreen renderer (MUJOCO_GL={os.environ.get('MUJOCO_GL')}; EGL needs libEGL, OSMesa "
-                       f"libOSMesa): {type(e).__name__}: {e}")
+def _no_renderer(e: Exception) -> UserError:
+    return UserError(f"no offscreen renderer (MUJOCO_GL={os.environ.get('MUJOCO_GL')}; EGL needs libEGL, OSMesa "
+                     f"libOSMesa): {type(e).__name__}: {e}")
 
 
 def check_available() -> None:
-    """Raise RenderError unless an offscreen picture can be made here."""
+    """Raise UserError unless an offscreen picture can be made here."""
     try:
         import mujoco
 

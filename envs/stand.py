@@ -20,6 +20,7 @@ from omegaconf import OmegaConf
 
 from envs import morphology as morph
 from envs.config import compose, device_error
+from envs.errors import UserError
 
 FELL_TILT = 1.0  # [rad] roll or pitch beyond this counts as fallen
 FELL_HEIGHT = 0.5  # base below this fraction of the nominal standing height counts as fallen
@@ -57,8 +58,8 @@ def main(argv=None) -> int:
         args.bounds = [float(v) for v in morphology.bounds]
     try:
         xi = np.stack([morph.validate_xi([float(v) for v in x], args.bounds) for x in args.xi])
-    except ValueError as err:  # float() of a non-number, or MorphologyError
-        msg = err if isinstance(err, morph.MorphologyError) else "ξ must be four numbers, " + ", ".join(morph.XI_NAMES)
+    except ValueError as err:  # float() of a non-number, or UserError
+        msg = err if isinstance(err, UserError) else "ξ must be four numbers, " + ", ".join(morph.XI_NAMES)
         print(f"error: {msg}", file=sys.stderr)
         return 2
     if not args.seconds > 0:

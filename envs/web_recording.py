@@ -27,20 +27,17 @@ from pathlib import Path
 import numpy as np
 
 from envs import render
+from envs.errors import UserError
 
 CLIENT = "index.html"  # viser's client build: one self-contained page
 
 
-class WebError(RuntimeError):
-    """No viser package, or no HTTP server on the address asked for."""
-
-
 def check_available() -> None:
-    """Raise WebError unless viser can be imported."""
+    """Raise UserError unless viser can be imported."""
     try:
         import viser  # noqa: F401
     except ImportError as e:
-        raise WebError(f"the web recording needs viser (make install; play.web=false skips it): {e}") from None
+        raise UserError(f"the web recording needs viser (make install; play.web=false skips it): {e}") from None
 
 
 def shape_colours(sim) -> np.ndarray:
@@ -124,7 +121,7 @@ def open_server(directory: Path, host: str, port: int) -> http.server.ThreadingH
     try:
         return http.server.ThreadingHTTPServer((host, port), handler)
     except OSError as e:
-        raise WebError(f"cannot serve on {host}:{port}: {e.strerror or e}") from None
+        raise UserError(f"cannot serve on {host}:{port}: {e.strerror or e}") from None
 
 
 def url(server: http.server.HTTPServer, name: str) -> str:

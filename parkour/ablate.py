@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 from envs.config import compose
-from parkour.errors import JobError
+from envs.errors import UserError
 from parkour.fileio import atomic_write_json
 from parkour.job_config import check_values
 from parkour.runlog import progress_rows
@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     st = compose("experiments/ablate")
     try:
         check_values(st, prefix="experiments.ablate")
-    except JobError as e:
+    except UserError as e:
         raise SystemExit(f"error: conf/experiments/ablate.yaml: {e}") from None
     ap = argparse.ArgumentParser(prog="python -m parkour.ablate", description=__doc__.split("\n\n")[1],
                                  formatter_class=argparse.RawTextHelpFormatter)

@@ -2,7 +2,7 @@
 
 ``cfg`` is a composed config with the groups morphology, env, task, sim, algo, runner, dr (+ device, seed); get one
 with :func:`load_config` ("pretrain" | "finetune" | "evaluate" + Hydra overrides).  Errors from bad input are
-:class:`parkour.errors.JobError` (one-line message).
+:class:`UserError` (one-line message).
 """
 
 from __future__ import annotations
@@ -14,19 +14,20 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig, OmegaConf, open_dict
 
+from envs.config import compose
+from envs.errors import UserError
 from parkour import distributed, jobs
 from parkour.checkpoints import precheck_algo, read_checkpoint
 from parkour.course import course_config
-from parkour.errors import JobError
-from parkour.job_config import compose_job, configure_torch, seed_everything, validate_morphology, with_xi
+from parkour.job_config import configure_torch, seed_everything, validate_morphology, with_xi
 from parkour.runner import inference_policy
 
-__all__ = ["JobError", "evaluate", "finetune", "load_config", "pretrain"]
+__all__ = ["UserError", "evaluate", "finetune", "load_config", "pretrain"]
 
 
 def load_config(job: str = "finetune", overrides: list[str] | tuple = ()) -> DictConfig:
     """conf/<job>.yaml composed with Hydra overrides (no run dir is created)."""
-    cfg, _ = compose_job(job, list(overrides))
+    cfg, _ = compose(job, list(overrides), run_dir=True)
     return cfg
 
 
@@ -151,7 +152,7 @@ def evaluate(cfg: DictConfig, xi, checkpoint: str, out_json: Path | None = None,
     cfg = with_xi(_job_cfg(cfg, "evaluate"), xi)
     xi_arr = validate_morphology(cfg, required=True)
     if not checkpoint:
-        raise JobError("evaluate needs checkpoint=PATH")
+        raise UserError("evaluate needs checkpoint=PATH")
     if make_policy is None:
         ckpt = read_checkpoint(checkpoint)
         precheck_algo(ckpt, checkpoint, cfg)
@@ -185,8 +186,8 @@ def evaluate(cfg: DictConfig, xi, checkpoint: str, out_json: Path | None = None,
     stats = env.episode_stats(reduce="first")
     finished = stats["episodes"] > 0
     if not bool(finished.all()):
-        raise JobError(f"evaluation: {int((~finished).sum())} of {n} robots did not finish an episode in "
-                       f"{max_steps} steps (raise evaluate.max_steps)")
+        raise UserError(f"evaluation: {int((~finished).sum())} of {n} robots did not finish an episode in "
+                        f"{max_steps} steps (raise evaluate.max_steps)")
     out = _stats_summary(stats, n)
     out["per_type"] = per_type(stats, env)
     out.update({

@@ -11,7 +11,8 @@ from typing import TYPE_CHECKING
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from parkour.errors import JobError, one_line
+from envs.errors import UserError, one_line
+
 
 if TYPE_CHECKING:
     from parkour.runner import ParkourRunner
@@ -30,13 +31,13 @@ def list_checkpoints(run_dir: Path) -> list[Path]:
 def read_checkpoint(path) -> dict:
     p = Path(str(path))
     if not p.is_file():
-        raise JobError(f"checkpoint not found: {p}")
+        raise UserError(f"checkpoint not found: {p}")
     try:
         ckpt = torch.load(p, map_location="cpu", weights_only=False)
     except Exception as e:  # truncated file, not a torch file, ...
-        raise JobError(f"checkpoint {p} is not readable ({type(e).__name__}: {one_line(e)[:160]})") from None
+        raise UserError(f"checkpoint {p} is not readable ({type(e).__name__}: {one_line(e)[:160]})") from None
     if not isinstance(ckpt, dict) or "actor_state_dict" not in ckpt:
-        raise JobError(f"checkpoint {p} is not an rsl-rl checkpoint (no actor_state_dict)")
+        raise UserError(f"checkpoint {p} is not an rsl-rl checkpoint (no actor_state_dict)")
     # A diverged run saves NaN / inf weights without complaint; a job would train on or evaluate them to a NaN
     # return that looks like a result.
     for name, state in ckpt.items():
@@ -44,8 +45,8 @@ def read_checkpoint(path) -> dict:
             continue
         for key, value in state.items():
             if torch.is_tensor(value) and value.is_floating_point() and not bool(torch.isfinite(value).all()):
-                raise JobError(f"checkpoint {p}: {name.removesuffix('_state_dict')} tensor {key} holds non-finite "
-                               "values (NaN or inf): the run that saved it diverged")
+                raise UserError(f"checkpoint {p}: {name.removesuffix('_state_dict')} tensor {key} holds non-finite "
+                                "values (NaN or inf): the run that saved it diverged")
     return ckpt
 
 
@@ -58,7 +59,7 @@ def _learner_mismatch(info: dict, path, name: str, class_name: str | None) -> No
     theirs = info.get("algo_class")
     if theirs is not None and class_name is not None and theirs == class_name:
         return
-    raise JobError(f"checkpoint {path} was trained with algo={algo}, this job uses algo={name} (pass algo={algo})")
+    raise UserError(f"checkpoint {path} was trained with algo={algo}, this job uses algo={name} (pass algo={algo})")
 
 
 def precheck_algo(ckpt: dict, path, cfg: DictConfig) -> None:
@@ -93,13 +94,13 @@ def adopt_checkpoint_layout(cfg: DictConfig, ckpt: dict) -> DictConfig:
 
 
 def check_compatible(ckpt: dict, path, runner: "ParkourRunner", need_critic: bool = True) -> None:
-    """Raise JobError unless the checkpoint's networks fit this job's runner (same algo, obs sizes, layout)."""
+    """Raise UserError unless the checkpoint's networks fit this job's runner (same algo, obs sizes, layout)."""
     info = ckpt.get("infos") or {}
     meta = runner.meta
     _learner_mismatch(info, path, meta["algo"], meta.get("algo_class"))
     for group, dim in (info.get("obs_dims") or {}).items():
         if group in meta["obs_dims"] and meta["obs_dims"][group] != dim:
-            raise JobError(
+            raise UserError(
                 f"checkpoint {path} expects observation group '{group}' of size {dim}, the env gives "
                 f"{meta['obs_dims'][group]} (other env/task/observation config)"
             )
@@ -107,17 +108,17 @@ def check_compatible(ckpt: dict, path, runner: "ParkourRunner", need_critic: boo
     for name, model in nets:
         theirs = ckpt.get(f"{name}_state_dict")
         if theirs is None:
-            raise JobError(f"checkpoint {path} has no {name}_state_dict")
+            raise UserError(f"checkpoint {path} has no {name}_state_dict")
         ours = model.state_dict()
         missing, unexpected = sorted(set(ours) - set(theirs)), sorted(set(theirs) - set(ours))
         if missing or unexpected:
-            raise JobError(
+            raise UserError(
                 f"checkpoint {path}: the {name} network differs from this job's (missing {missing[:2]}, unexpected "
                 f"{unexpected[:2]}): other algo or network config?"
             )
         for key, value in ours.items():
             if tuple(theirs[key].shape) != tuple(value.shape):
-                raise JobError(
+                raise UserError(
                     f"checkpoint {path}: {name} tensor {key} has shape {tuple(theirs[key].shape)}, this job needs "
                     f"{tuple(value.shape)} (other observation size or network config)"
                 )

@@ -14,9 +14,11 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
+from envs.config import compose
+from envs.errors import UserError, one_line
 from parkour import api, jobs
-from parkour.errors import JobError, one_line, sigterm_as_interrupt
-from parkour.job_config import RUN_LOCATION_KEYS, _override_key, compose_job, resume_overrides, validate_job_config
+from parkour.interrupts import sigterm_as_interrupt
+from parkour.job_config import RUN_LOCATION_KEYS, _override_key, resume_overrides, validate_job_config
 
 USAGE = """usage: python -m parkour.{job} [key=value ...]   (Hydra overrides)
   e.g. experiment=smoke device=cuda:0 env.num_envs=6144 runner.max_iterations=6000 seed=2
@@ -31,10 +33,10 @@ def _run(job: str, argv: list[str]) -> int:
         print(USAGE.format(job=job))
         return 0
     overrides = list(argv)
-    cfg, run_dir = compose_job(job, overrides)
+    cfg, run_dir = compose(job, overrides, run_dir=True)
     if cfg.resume:
         overrides = resume_overrides(run_dir, overrides)
-        cfg, _ = compose_job(job, overrides + [f"hydra.run.dir={run_dir}", "resume=true"])
+        cfg, _ = compose(job, overrides + [f"hydra.run.dir={run_dir}", "resume=true"], run_dir=True)
     validate_job_config(cfg)
     jobs.check_writable(run_dir)
     if job == "evaluate" and cfg.evaluate.out_json:
@@ -45,16 +47,16 @@ def _run(job: str, argv: list[str]) -> int:
         out = api.pretrain(cfg, run_dir, overrides=saved)
     elif job == "finetune":
         if OmegaConf.is_missing(cfg, "checkpoint"):
-            raise JobError("finetune needs checkpoint=PATH (a pretrained model_<it>.pt) or checkpoint=null "
-                           "(standard training from scratch)")
+            raise UserError("finetune needs checkpoint=PATH (a pretrained model_<it>.pt) or checkpoint=null "
+                            "(standard training from scratch)")
         out = api.finetune(cfg, cfg.morphology.xi, cfg.checkpoint, run_dir, overrides=saved)
     elif job == "evaluate":
         if OmegaConf.is_missing(cfg, "checkpoint") or not cfg.checkpoint:
-            raise JobError("evaluate needs checkpoint=PATH")
+            raise UserError("evaluate needs checkpoint=PATH")
         jobs.claim_run_dir(run_dir, resume=False)
         target = Path(str(cfg.evaluate.out_json or run_dir / "eval.json"))
         if target.exists():  # an earlier result is never replaced
-            raise JobError(f"evaluate.out_json={target} already exists: choose another file or remove it")
+            raise UserError(f"evaluate.out_json={target} already exists: choose another file or remove it")
         out = api.evaluate(cfg, cfg.morphology.xi, cfg.checkpoint)
         jobs.write_eval_json(target, out)  # only a finite result is written
         run_dir.mkdir(parents=True, exist_ok=True)  # only after success: bad input leaves no run dir
@@ -69,13 +71,11 @@ def _run(job: str, argv: list[str]) -> int:
 
 
 def main(job: str, argv: list[str] | None = None) -> int:
-    from envs.morphology import MorphologyError
-
     # SIGTERM (a scheduler's kill, `timeout`) stops training like Ctrl-C: the last iteration is saved and exported.
     try:
         with sigterm_as_interrupt():
             return _run(job, sys.argv[1:] if argv is None else list(argv))
-    except (JobError, MorphologyError) as e:
+    except UserError as e:
         print(f"{job}: error: {one_line(e)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

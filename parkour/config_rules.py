@@ -15,9 +15,7 @@ import fnmatch
 import math
 from collections.abc import Mapping, Sequence
 
-
-class RuleError(ValueError):
-    """A value that breaks its key's rule; the message names the key."""
+from envs.errors import UserError
 
 
 def _is_number(v) -> bool:
@@ -41,7 +39,7 @@ def _span(lo, hi, lo_open=False, hi_open=False) -> str:
 class Rule:
     what = "a value"
 
-    def check(self, key: str, v) -> None:  # raises RuleError
+    def check(self, key: str, v) -> None:  # raises UserError
         raise NotImplementedError
 
 
@@ -75,7 +73,7 @@ class Num(Rule):
 
     def check(self, key, v):
         if not self.ok(v):
-            raise RuleError(f"{key} must be {self.what}, got {v!r}")
+            raise UserError(f"{key} must be {self.what}, got {v!r}")
 
 
 def Int(lo=None, hi=None) -> Num:
@@ -98,8 +96,8 @@ class Opt(Rule):
         if v is not None:
             try:
                 self.rule.check(key, v)
-            except RuleError:
-                raise RuleError(f"{key} must be {self.what}, got {v!r}") from None
+            except UserError:
+                raise UserError(f"{key} must be {self.what}, got {v!r}") from None
 
 
 class Seq(Rule):
@@ -113,11 +111,11 @@ class Seq(Rule):
 
     def check(self, key, v):
         if isinstance(v, (str, bytes)) or not isinstance(v, Sequence):
-            raise RuleError(f"{key} must be {self.what}, got {v!r}")
+            raise UserError(f"{key} must be {self.what}, got {v!r}")
         v = list(v)
         bad = (len(v) != self.n) if self.n is not None else len(v) < self.min_len
         if bad or not all(self.item.ok(x) for x in v) or (self.ordered and any(a > b for a, b in zip(v, v[1:]))):
-            raise RuleError(f"{key} must be {self.what}, got {v!r}")
+            raise UserError(f"{key} must be {self.what}, got {v!r}")
 
 
 def Range(lo=None, lo_open=False) -> Seq:
@@ -144,7 +142,7 @@ class Linspace(Rule):
         ok = (not isinstance(v, (str, bytes)) and isinstance(v, Sequence) and len(v) == 3
               and _is_number(v[0]) and _is_number(v[1]) and _is_int(v[2]) and v[2] >= self.min_n)
         if not ok:
-            raise RuleError(f"{key} must be {self.what}, got {v!r}")
+            raise UserError(f"{key} must be {self.what}, got {v!r}")
 
 
 class Either(Rule):
@@ -159,9 +157,9 @@ class Either(Rule):
             try:
                 r.check(key, v)
                 return
-            except RuleError:
+            except UserError:
                 pass
-        raise RuleError(f"{key} must be {self.what}, got {v!r}")
+        raise UserError(f"{key} must be {self.what}, got {v!r}")
 
 
 PATH = Free("a path (or null for the job's default)")
@@ -452,7 +450,7 @@ def covered(key: str) -> Rule | None:
 
 def check_config(plain: Mapping, prefix: str = "") -> None:
     """Check every leaf of ``plain`` (a resolved config as plain containers; ``prefix``: where it sits, e.g.
-    "experiments.ablate") that a rule covers, then the cross-key checks. Raises RuleError naming the key."""
+    "experiments.ablate") that a rule covers, then the cross-key checks. Raises UserError naming the key."""
     values = {}
     for key, v in leaves(plain, prefix):
         rule = covered(key)
@@ -462,4 +460,4 @@ def check_config(plain: Mapping, prefix: str = "") -> None:
     for a, b, ok, msg in CROSS:
         if a in values and b in values and _is_number(values[a]) and _is_number(values[b]):
             if not ok(values[a], values[b]):
-                raise RuleError(msg.format(a=values[a], b=values[b]))
+                raise UserError(msg.format(a=values[a], b=values[b]))

@@ -18,12 +18,13 @@ import torch
 from omegaconf import OmegaConf
 
 from envs import terrain as T
+from envs.config import compose
+from envs.errors import UserError, one_line
 from parkour import api, jobs
 from parkour.checkpoints import precheck_algo, read_checkpoint
 from parkour.course import course_config
-from parkour.errors import JobError, one_line
 from parkour.fileio import atomic_write_json
-from parkour.job_config import compose_job, configure_torch, seed_everything, validate_job_config, validate_morphology
+from parkour.job_config import configure_torch, seed_everything, validate_job_config, validate_morphology
 from parkour.runner import inference_policy
 
 USAGE = "usage: python -m parkour.diagnose CHECKPOINT [key=value ...]   (overrides of conf/diagnose.yaml)"
@@ -37,23 +38,23 @@ def place(tile_type: np.ndarray, n: int, mode: str, level: int, types, saved: di
     if types:
         unknown = sorted(set(types) - set(names))
         if unknown:
-            raise JobError(f"diagnose.types: {unknown} not on this task's terrain (it has {names})")
+            raise UserError(f"diagnose.types: {unknown} not on this task's terrain (it has {names})")
         names = [t for t in names if t in types]
     if mode == "training":
         if not saved:
-            raise JobError("diagnose.tiles=training: the checkpoint holds no curriculum state")
+            raise UserError("diagnose.tiles=training: the checkpoint holds no curriculum state")
         lv, col = np.asarray(saved["terrain_levels"]), np.asarray(saved["terrain_cols"])
         if lv.max() >= R or col.max() >= C:
-            raise JobError("diagnose.tiles=training: the checkpoint's terrain is larger than this task's")
+            raise UserError("diagnose.tiles=training: the checkpoint's terrain is larger than this task's")
         trained = saved.get("tile_type")
         if trained is not None and not np.array_equal(np.asarray(trained), tile_type):
-            raise JobError("diagnose.tiles=training: the checkpoint trained on another terrain (its tile types "
-                           "per level and column differ): pass the task overrides it was trained with")
+            raise UserError("diagnose.tiles=training: the checkpoint trained on another terrain (its tile types "
+                            "per level and column differ): pass the task overrides it was trained with")
         keep = np.isin(tile_type[lv, col], [T.TYPE_ID[t] for t in names])
         pick = np.random.default_rng(seed).choice(np.flatnonzero(keep), size=n, replace=keep.sum() < n)
         return lv[pick], col[pick]
     if not 0 <= level < R:
-        raise JobError(f"diagnose.level={level}: the terrain has levels 0..{R - 1}")
+        raise UserError(f"diagnose.level={level}: the terrain has levels 0..{R - 1}")
     lv, col = np.zeros(n, np.int64), np.zeros(n, np.int64)
     for r in range(n):
         t = names[r % len(names)]
@@ -146,7 +147,7 @@ def diagnose(cfg, checkpoint: str) -> dict:
     precheck_algo(ckpt, checkpoint, cfg)
     mode = str(cfg.diagnose.tiles)
     if mode not in TILE_MODES:
-        raise JobError(f"diagnose.tiles={mode!r}: expected one of {', '.join(TILE_MODES)}")
+        raise UserError(f"diagnose.tiles={mode!r}: expected one of {', '.join(TILE_MODES)}")
     xi = validate_morphology(cfg, required=True)
     configure_torch(cfg)
     seed_everything(int(cfg.seed))
@@ -180,20 +181,19 @@ def main(argv: list[str] | None = None) -> int:
     if any(a in ("-h", "--help") for a in args) or not args or "=" in args[0]:
         print(USAGE, file=sys.stderr if not any(a in ("-h", "--help") for a in args) else sys.stdout)
         return 0 if any(a in ("-h", "--help") for a in args) else 2
-    from envs.morphology import MorphologyError
 
     checkpoint, overrides = args[0], args[1:]
     try:
-        cfg, run_dir = compose_job("diagnose", overrides)
+        cfg, run_dir = compose("diagnose", overrides, run_dir=True)
         validate_job_config(cfg)
         target = Path(cfg.diagnose.out_json) if cfg.diagnose.out_json else run_dir / "diagnose.json"
         jobs.claim_run_dir(run_dir, resume=False)
         if target.exists():
-            raise JobError(f"diagnose.out_json={target} exists: name a new file")
+            raise UserError(f"diagnose.out_json={target} exists: name a new file")
         doc = diagnose(cfg, checkpoint)
         target.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_json(target, doc, indent=1)
-    except (JobError, MorphologyError) as e:
+    except UserError as e:
         print(f"diagnose: error: {one_line(e)}", file=sys.stderr)
         return 2
     print(report(doc))

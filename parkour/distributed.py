@@ -33,11 +33,7 @@ from typing import Mapping
 import numpy as np
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from parkour.errors import JobError
-
-
-class DistributedError(ValueError):
-    """A torchrun / device / config mismatch; the message is one line."""
+from envs.errors import UserError
 
 
 @dataclass(frozen=True)
@@ -62,7 +58,7 @@ def _int_env(env: Mapping[str, str], key: str, default: int) -> int:
     try:
         return int(raw)
     except ValueError:
-        raise DistributedError(f"{key}={raw!r} is not an integer (set by torchrun)") from None
+        raise UserError(f"{key}={raw!r} is not an integer (set by torchrun)") from None
 
 
 def rank_info(env: Mapping[str, str] | None = None) -> RankInfo:
@@ -70,14 +66,14 @@ def rank_info(env: Mapping[str, str] | None = None) -> RankInfo:
     env = os.environ if env is None else env
     world = _int_env(env, "WORLD_SIZE", 1)
     if world < 1:
-        raise DistributedError(f"WORLD_SIZE={world} must be >= 1")
+        raise UserError(f"WORLD_SIZE={world} must be >= 1")
     if world == 1:
         return RankInfo()
     rank, local = _int_env(env, "RANK", 0), _int_env(env, "LOCAL_RANK", 0)
     if not 0 <= rank < world:
-        raise DistributedError(f"RANK={rank} is outside [0, WORLD_SIZE={world})")
+        raise UserError(f"RANK={rank} is outside [0, WORLD_SIZE={world})")
     if not 0 <= local < world:
-        raise DistributedError(f"LOCAL_RANK={local} is outside [0, WORLD_SIZE={world})")
+        raise UserError(f"LOCAL_RANK={local} is outside [0, WORLD_SIZE={world})")
     return RankInfo(world, rank, local)
 
 
@@ -94,7 +90,7 @@ def rank_device(requested: str, info: RankInfo, cuda_available: bool | None = No
     want = f"cuda:{info.local_rank}"
     req = str(requested).strip()
     if req not in ("cuda", "auto", want):
-        raise DistributedError(
+        raise UserError(
             f"multi-GPU training (WORLD_SIZE={info.world_size}) runs rank {info.rank} on {want}, but device={req}: "
             f"pass device=cuda (each rank then takes cuda:LOCAL_RANK)")
     if cuda_available is None or cuda_count is None:
@@ -103,11 +99,11 @@ def rank_device(requested: str, info: RankInfo, cuda_available: bool | None = No
         cuda_available = torch.cuda.is_available() if cuda_available is None else cuda_available
         cuda_count = (torch.cuda.device_count() if cuda_available else 0) if cuda_count is None else cuda_count
     if not cuda_available:
-        raise DistributedError(f"multi-GPU training (WORLD_SIZE={info.world_size}) needs CUDA, and torch sees no "
-                               "CUDA device (CPU build of torch, or no GPU visible)")
+        raise UserError(f"multi-GPU training (WORLD_SIZE={info.world_size}) needs CUDA, and torch sees no "
+                        "CUDA device (CPU build of torch, or no GPU visible)")
     if info.local_rank >= cuda_count:
-        raise DistributedError(f"LOCAL_RANK={info.local_rank} but only {cuda_count} CUDA device(s) are visible: "
-                               f"--nproc_per_node must not exceed the GPUs of the node")
+        raise UserError(f"LOCAL_RANK={info.local_rank} but only {cuda_count} CUDA device(s) are visible: "
+                        f"--nproc_per_node must not exceed the GPUs of the node")
     return want
 
 
@@ -137,13 +133,10 @@ def shards_spatial_dr(cfg: DictConfig) -> bool:
 def configure(cfg: DictConfig, info: RankInfo | None = None) -> tuple[DictConfig, RankInfo]:
     """A copy of the job config for this rank (device cuda:LOCAL_RANK, seed + RANK; the base seed kept as
     ``distributed.base_seed``).  Unchanged (same object) outside torchrun."""
-    try:
-        info = rank_info() if info is None else info
-        if not info.distributed:
-            return cfg, info
-        device = rank_device(str(cfg.device), info)
-    except DistributedError as e:  # the CLI prints a JobError as one line and exits 2
-        raise JobError(str(e)) from None
+    info = rank_info() if info is None else info
+    if not info.distributed:
+        return cfg, info
+    device = rank_device(str(cfg.device), info)
     out = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
     with open_dict(out):
         base = int(out.seed)

@@ -14,9 +14,9 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from envs.config import ConfigError, compose, device_error
-from parkour.distributed import DistributedError, rank_info
-from parkour.errors import JobError, one_line
+from envs.config import compose, device_error
+from envs.errors import UserError, one_line
+from parkour.distributed import rank_info
 
 REPO = Path(__file__).resolve().parents[1]
 # What a resumed run may change on the command line (where it runs, how long, how fast; not what it learns: the
@@ -28,14 +28,6 @@ RESUME_MUTABLE = ("device", "runner.max_iterations", "runner.save_interval", "to
                   "warp.compile_notice_s")
 # Overrides that locate the run rather than configure it.
 RUN_LOCATION_KEYS = ("resume", "hydra.run.dir")
-
-
-def compose_job(job: str, overrides: list[str]) -> tuple[DictConfig, Path]:
-    """Compose conf/<job>.yaml with command-line overrides; return (cfg without the hydra node, run dir)."""
-    try:
-        return compose(job, overrides, run_dir=True)
-    except ConfigError as e:
-        raise JobError(str(e)) from None
 
 
 # --------------------------------------------------------------------------------------------------- resumed runs
@@ -50,12 +42,12 @@ def resume_overrides(run_dir: Path, overrides: list[str]) -> list[str]:
     """
     saved_file = run_dir / "overrides.json"
     if not saved_file.is_file():
-        raise JobError(f"resume=true but {run_dir} has no overrides.json (not a run dir of this project)")
+        raise UserError(f"resume=true but {run_dir} has no overrides.json (not a run dir of this project)")
     saved = json.loads(saved_file.read_text())
     extra = [o for o in overrides if _override_key(o) not in RUN_LOCATION_KEYS and o not in saved]
     bad = [o for o in extra if _override_key(o) not in RESUME_MUTABLE]
     if bad:
-        raise JobError(
+        raise UserError(
             f"resume=true continues the run saved in {run_dir} (overrides {saved}); {bad[0]!r} would change it "
             f"(only {', '.join(RESUME_MUTABLE)} may change)"
         )
@@ -66,46 +58,37 @@ def resume_overrides(run_dir: Path, overrides: list[str]) -> list[str]:
 # ------------------------------------------------------------------------------------------------------ validation
 def validate_morphology(cfg: DictConfig, required: bool) -> np.ndarray | None:
     """cfg.morphology.xi as a checked (4,) array (None if unset and not required)."""
-    from envs.morphology import MorphologyError, validate_xi
+    from envs.morphology import validate_xi
 
     xi = cfg.morphology.xi
     if xi is None:
         if required:
-            raise JobError(f"{cfg.job} needs a morphology: pass morphology.xi=[a,b,c,d]")
+            raise UserError(f"{cfg.job} needs a morphology: pass morphology.xi=[a,b,c,d]")
         return None
-    try:
-        values = OmegaConf.to_container(xi) if OmegaConf.is_config(xi) else xi
-        return validate_xi(values, bounds=tuple(cfg.morphology.bounds))
-    except MorphologyError as e:
-        raise JobError(one_line(e)) from None
+    values = OmegaConf.to_container(xi) if OmegaConf.is_config(xi) else xi
+    return validate_xi(values, bounds=tuple(cfg.morphology.bounds))
 
 
 def _checked_device(device: str) -> None:
     """cpu, or a CUDA device this machine has (torchrun's ranks are checked by parkour.distributed.configure)."""
-    try:
-        if rank_info().distributed:
-            return
-    except DistributedError as e:
-        raise JobError(str(e)) from None
+    if rank_info().distributed:
+        return
     why = device_error(device)
     if why is not None:
-        raise JobError(why)
+        raise UserError(why)
 
 
 def check_values(cfg, prefix: str = "") -> None:
     """The type and range of every numeric key of ``cfg`` (parkour.config_rules: one rule per key, the key's name in
     the message), and the cross-key rules. ``prefix``: where ``cfg`` sits when it is a node of its own
     (conf/experiments/<name>.yaml composes as "experiments.<name>")."""
-    from parkour.config_rules import RuleError, check_config
+    from parkour.config_rules import check_config
 
     try:
         plain = OmegaConf.to_container(cfg, resolve=True) if OmegaConf.is_config(cfg) else cfg
     except Exception as e:  # an interpolation that does not resolve: OmegaConf names the key
-        raise JobError(one_line(e)) from None
-    try:
-        check_config(plain, prefix)
-    except RuleError as e:
-        raise JobError(one_line(e)) from None
+        raise UserError(one_line(e)) from None
+    check_config(plain, prefix)
 
 
 def validate_job_config(cfg: DictConfig, check_device: bool = True) -> None:
@@ -114,27 +97,24 @@ def validate_job_config(cfg: DictConfig, check_device: bool = True) -> None:
     the run dir was made. This (and parkour.api's entry points, through validate_morphology) is where ξ is checked:
     the env and the simulator take it as given. ``check_device=False``: the job runs elsewhere (a cluster node),
     only its spelling is checked."""
-    from envs.morphology import MorphologyError, validate_bounds
+    from envs.morphology import validate_bounds
 
     def value(key: str):
         try:
             return OmegaConf.select(cfg, key, throw_on_missing=True)
         except Exception as e:  # a missing value (???) or an interpolation that does not resolve
-            raise JobError(f"{key}: {one_line(e)}") from None
+            raise UserError(f"{key}: {one_line(e)}") from None
 
     check_values(cfg)
     if cfg.job in ("pretrain", "finetune") and value("runner.max_iterations") < 1:  # the jobs that train
-        raise JobError(f"runner.max_iterations must be an integer >= 1 for {cfg.job}, got "
-                       f"{value('runner.max_iterations')!r}")
+        raise UserError(f"runner.max_iterations must be an integer >= 1 for {cfg.job}, got "
+                        f"{value('runner.max_iterations')!r}")
     device = str(value("device"))
     if check_device:
         _checked_device(device)
     elif (why := device_error(device, here=False)) is not None:
-        raise JobError(why)
-    try:
-        validate_bounds(value("morphology.bounds"))
-    except MorphologyError as e:
-        raise JobError(one_line(e)) from None
+        raise UserError(why)
+    validate_bounds(value("morphology.bounds"))
     validate_morphology(cfg, required=False)
 
 

@@ -2,10 +2,10 @@
 
 A job is: compose the Hydra config -> validate its values (validate_job_config), ξ and the checkpoint -> build the
 env and the rsl-rl runner -> only then claim the run dir (so bad input never leaves a half-written dir, let alone over
-an existing one) -> train -> export.  Every user error is a :class:`JobError` whose message is one line; the CLI
+an existing one) -> train -> export.  Every user error is a :class:`UserError` whose message is one line; the CLI
 prints it and exits 2.
 
-The machinery lives in modules of its own: parkour.errors (JobError, one_line), parkour.job_config (composing,
+The machinery lives in modules of its own: envs.errors (UserError, one_line), parkour.job_config (composing,
 resumed runs' overrides, validation, with_xi, process settings), parkour.checkpoints (reading and checking
 checkpoints), parkour.runner (the rsl-rl runner, inference, export), parkour.fileio (atomic writes).
 """
@@ -22,10 +22,10 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from envs.errors import UserError, one_line
 from parkour.checkpoints import (adopt_checkpoint_layout, check_compatible, list_checkpoints, precheck_algo,
                                  read_checkpoint)
 from parkour.distributed import is_main_process
-from parkour.errors import JobError, one_line
 from parkour.fileio import atomic_write_json
 from parkour.job_config import configure_torch, seed_everything
 from parkour.runlog import trim_progress
@@ -54,9 +54,9 @@ def check_writable(path: Path, what: str = "run dir") -> None:
     while not p.exists():
         p = p.parent
     if not p.is_dir():
-        raise JobError(f"cannot create the {what} {path}: {p} is not a directory")
+        raise UserError(f"cannot create the {what} {path}: {p} is not a directory")
     if not os.access(p, os.W_OK | os.X_OK):
-        raise JobError(f"cannot write the {what} {path}: {p} is not writable")
+        raise UserError(f"cannot write the {what} {path}: {p} is not writable")
 
 
 def claim_run_dir(run_dir: Path, resume: bool) -> None:
@@ -65,7 +65,7 @@ def claim_run_dir(run_dir: Path, resume: bool) -> None:
     if resume:
         return
     if run_dir.exists() and any(run_dir.iterdir()):
-        raise JobError(
+        raise UserError(
             f"run dir {run_dir} already exists and is not empty: pass resume=true to continue it, or set "
             "hydra.run.dir to a new directory"
         )
@@ -89,8 +89,8 @@ def write_eval_json(path, out: dict) -> None:
     it is refused rather than written where it would pass for a result."""
     ret = out.get("mean_return")
     if isinstance(ret, bool) or not isinstance(ret, (int, float)) or not math.isfinite(ret):
-        raise JobError(f"the evaluation's mean return is {ret!r}, not a finite number (diverged policy or "
-                       f"simulation?); nothing was written to {path}")
+        raise UserError(f"the evaluation's mean return is {ret!r}, not a finite number (diverged policy or "
+                        f"simulation?); nothing was written to {path}")
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_json(p, out, indent=1)
@@ -111,7 +111,7 @@ def train(cfg: DictConfig, run_dir: Path, init_checkpoint: str | None = None, ov
     if resume:
         ckpts = list_checkpoints(run_dir)
         if not ckpts:
-            raise JobError(f"resume=true but {run_dir} holds no model_<it>.pt checkpoint")
+            raise UserError(f"resume=true but {run_dir} holds no model_<it>.pt checkpoint")
         resume_from = ckpts[-1]
     init = read_checkpoint(init_checkpoint) if init_checkpoint and resume_from is None else None
     if init is not None:
@@ -141,7 +141,7 @@ def train(cfg: DictConfig, run_dir: Path, init_checkpoint: str | None = None, ov
             try:
                 env.load_curriculum_state(ckpt["env_state"])
             except ValueError as e:
-                raise JobError(f"cannot resume {resume_from}: {one_line(e)}") from None
+                raise UserError(f"cannot resume {resume_from}: {one_line(e)}") from None
             restored = f", mean terrain level {env.terrain_levels.float().mean().item():.2f}"
         fresh = ", fresh optimizer: the checkpoint has no optimizer state" if fresh_optimizer else ""
         print(f"[{cfg.job}] resuming {run_dir} from {resume_from.name} (iteration {ckpt['iter']}{restored}{fresh})",

@@ -18,6 +18,8 @@ are one line and exit 2.
 
 from __future__ import annotations
 
+from envs.config import compose
+from envs.errors import UserError, one_line
 import envs.render as render  # noqa: I001  (first: it selects MuJoCo's offscreen backend before MuJoCo is imported)
 import envs.web_recording as web
 
@@ -32,8 +34,8 @@ from omegaconf import OmegaConf
 from parkour import jobs
 from parkour.checkpoints import precheck_algo, read_checkpoint
 from parkour.course import course_config
-from parkour.errors import JobError, one_line, sigterm_as_interrupt
-from parkour.job_config import compose_job, configure_torch, seed_everything, validate_job_config, with_xi
+from parkour.interrupts import sigterm_as_interrupt
+from parkour.job_config import configure_torch, seed_everything, validate_job_config, with_xi
 from parkour.runner import inference_policy
 
 USAGE = """usage: python -m parkour.play checkpoint=PATH [key=value ...]   (overrides of conf/play.yaml)
@@ -60,12 +62,12 @@ def tile(cfg, kind: str | None, level: int) -> tuple[int, int, str]:
 
     R = int(cfg.env.terrain.num_rows)
     if not 0 <= level < R:
-        raise JobError(f"play.level={level}: the terrain has levels 0..{R - 1}")
+        raise UserError(f"play.level={level}: the terrain has levels 0..{R - 1}")
     types = T.column_types(cfg.task.terrain, int(cfg.env.terrain.num_cols))
     if kind is None:
         return level, 0, types[0]
     if kind not in types:
-        raise JobError(f"play.tile_type={kind!r}: this task's terrain has {sorted(set(types))}")
+        raise UserError(f"play.tile_type={kind!r}: this task's terrain has {sorted(set(types))}")
     return level, types.index(kind), kind
 
 
@@ -118,22 +120,18 @@ def record(cfg, web_dir: Path | None = None) -> dict:
     """Run the robots of ``cfg`` (conf/play.yaml composed) and render them: dict(frames, snapshots, snapshot_t,
     rows (per frame: time, trunk positions, their pixels, episode ends), meta, web (the paths of the web recording
     written to ``web_dir``, if one is given; else empty))."""
-    from envs.morphology import MorphologyError
 
     pc = cfg.play
-    try:
-        xis = robots(cfg)
-    except MorphologyError as e:
-        raise JobError(one_line(e)) from None
+    xis = robots(cfg)
     if OmegaConf.is_missing(cfg, "checkpoint") or not cfg.checkpoint:
-        raise JobError("play needs checkpoint=PATH")
+        raise UserError("play needs checkpoint=PATH")
     ckpt = read_checkpoint(cfg.checkpoint)
     precheck_algo(ckpt, cfg.checkpoint, cfg)
     if float(pc.seconds) <= 0 or int(pc.fps) <= 0 or int(pc.web_fps) <= 0:
-        raise JobError(f"play.seconds, play.fps and play.web_fps must be > 0 (got {pc.seconds}, {pc.fps}, "
-                       f"{pc.web_fps})")
+        raise UserError(f"play.seconds, play.fps and play.web_fps must be > 0 (got {pc.seconds}, {pc.fps}, "
+                        f"{pc.web_fps})")
     if int(pc.width) % 2 or int(pc.height) % 2 or min(int(pc.width), int(pc.height)) < 16:
-        raise JobError(f"play.width and play.height must be even and >= 16 (H.264), got {pc.width} x {pc.height}")
+        raise UserError(f"play.width and play.height must be even and >= 16 (H.264), got {pc.width} x {pc.height}")
     lv, col, kind = tile(cfg, pc.tile_type, int(pc.level))
     if web_dir is not None:  # both before the (slow) env build; viser first: its check imports nothing of MuJoCo's
         web.check_available()
@@ -221,10 +219,10 @@ def open_server(cfg, run_dir: Path):
     """The HTTP server of the run's web recording (``play.serve``), bound now."""
     pc = cfg.play
     if not pc.web:
-        raise JobError("play.serve=true serves the web recording: it needs play.web=true")
+        raise UserError("play.serve=true serves the web recording: it needs play.web=true")
     port = pc.serve_port
     if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
-        raise JobError(f"play.serve_port must be an integer in [0, 65535], got {port!r}")
+        raise UserError(f"play.serve_port must be an integer in [0, 65535], got {port!r}")
     return web.open_server(run_dir / str(pc.web_dir), str(pc.serve_host), port)
 
 
@@ -245,17 +243,16 @@ def main(argv: list[str] | None = None) -> int:
     if any(a in ("-h", "--help") for a in args):
         print(USAGE)
         return 0
-    from envs.morphology import MorphologyError
 
     server = None
     try:
-        cfg, run_dir = compose_job("play", args)
+        cfg, run_dir = compose("play", args, run_dir=True)
         validate_job_config(cfg)
         if cfg.play.serve:  # bound before the run: a port in use is an error now, not minutes later
             server = open_server(cfg, run_dir)
         jobs.claim_run_dir(run_dir, resume=False)
         play(cfg, run_dir)
-    except (JobError, MorphologyError, render.RenderError, web.WebError) as e:
+    except UserError as e:
         print(f"play: error: {one_line(e)}", file=sys.stderr)
         if server is not None:
             server.server_close()

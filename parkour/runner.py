@@ -24,8 +24,9 @@ from omegaconf import DictConfig
 from rsl_rl.runners import OnPolicyRunner
 from rsl_rl.utils.log_writer import LogWriter
 from rsl_rl.utils.logger import Logger
+
+from envs.errors import UserError, one_line
 from parkour.checkpoints import adopt_checkpoint_layout, check_compatible
-from parkour.errors import JobError, one_line
 from parkour.fileio import atomic_torch_save
 from parkour.train_cfg import build_train_cfg
 
@@ -232,7 +233,7 @@ def build_runner(env, cfg: DictConfig, log_dir: Path | None) -> ParkourRunner:
                              verbose=bool(cfg.verbose), progress_s=float(cfg.runner.progress_s),
                              git_diff=bool(cfg.runner.git_diff))
     except (TypeError, ValueError) as e:  # unknown algorithm kwarg, bad obs group, ...
-        raise JobError(f"cannot build the {cfg.algo.name} learner: {one_line(e)}") from None
+        raise UserError(f"cannot build the {cfg.algo.name} learner: {one_line(e)}") from None
 
 
 def inference_policy(env, cfg: DictConfig, ckpt: dict, path):

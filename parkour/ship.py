@@ -26,8 +26,8 @@ import numpy as np
 import torch
 import yaml
 
+from envs.errors import UserError
 from parkour.checkpoints import list_checkpoints, read_checkpoint
-from parkour.errors import JobError
 from parkour.runlog import export_scalars, plot, read_curve, read_progress, write_csv
 
 
@@ -123,18 +123,18 @@ def ship(run_dir: Path, out: Path, iteration: int | None, device_name: str, sect
     run_dir = Path(run_dir)
     ckpts = list_checkpoints(run_dir)
     if not ckpts:
-        raise JobError(f"no model_<it>.pt in {run_dir}")
+        raise UserError(f"no model_<it>.pt in {run_dir}")
     src = ckpts[-1] if iteration is None else run_dir / f"model_{iteration}.pt"
     need = [run_dir / "config.yaml", *sections] + ([Path(earlier) / "scalars.csv"] if earlier is not None else [])
     missing = [p for p in need if not Path(p).is_file()]
     if missing:
-        raise JobError(f"not found: {missing[0]}")
+        raise UserError(f"not found: {missing[0]}")
     texts = [Path(p).read_text() for p in sections]  # read everything before writing anything
     has_events = bool(list(run_dir.glob("events.out.tfevents.*")))
     earlier_rows = None
     if earlier is not None:
         if not has_events:
-            raise JobError(f"--earlier needs this run's tensorboard events, and {run_dir} has none")
+            raise UserError(f"--earlier needs this run's tensorboard events, and {run_dir} has none")
         t_e = Path(earlier) / "scalars.time.csv"
         earlier_rows = (read_wide(Path(earlier) / "scalars.csv"), read_wide(t_e) if t_e.is_file() else None)
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
@@ -174,7 +174,7 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     try:
         out = ship(a.run_dir, a.out, a.iteration, a.device_name, a.section, a.earlier)
-    except JobError as e:
+    except UserError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(json.dumps({"out": str(out), "files": sorted(p.name for p in out.iterdir())}))

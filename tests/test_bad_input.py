@@ -15,9 +15,9 @@ import torch
 
 from codesign import run as codesign_run
 from codesign.record import RECORD_NAME, finished_trials, pending_trials, read_record
+from envs.errors import UserError
 from parkour import cli, jobs
 from parkour.checkpoints import read_checkpoint
-from parkour.errors import JobError
 
 REPO = Path(__file__).resolve().parents[1]
 GENERALIST = REPO / "checkpoints" / "generalist" / "model.pt"
@@ -164,7 +164,7 @@ def nan_checkpoint(tmp_path_factory) -> Path:
 
 
 def test_checkpoint_with_nan_weights_is_refused(nan_checkpoint, tmp_path, capsys):
-    with pytest.raises(JobError, match="non-finite"):
+    with pytest.raises(UserError, match="non-finite"):
         read_checkpoint(nan_checkpoint)
     read_checkpoint(GENERALIST)  # the shipped one is fine
     run = tmp_path / "run"
@@ -185,7 +185,7 @@ def test_evaluate_entry_point_refuses_nan_weights(nan_checkpoint, tmp_path):
 def test_a_non_finite_mean_return_is_not_written(tmp_path):
     target = tmp_path / "eval.json"
     for bad in (float("nan"), float("inf"), None):
-        with pytest.raises(JobError, match="not a finite number"):
+        with pytest.raises(UserError, match="not a finite number"):
             jobs.write_eval_json(target, {"mean_return": bad})
         assert not target.exists()
     jobs.write_eval_json(target, {"mean_return": 1.5})
@@ -288,13 +288,13 @@ def test_tool_clis_refuse_a_directory_as_out_and_a_missing_gpu(tmp_path):
 
 def test_a_run_dir_with_trials_but_no_record_is_refused(tmp_path):
     # An emptied or deleted trials.jsonl must not start a new run over the old trial directories.
-    from codesign.space import CodesignError, SearchSpace
+    from codesign.space import SearchSpace
     from codesign.record import TrialRecord
 
     (tmp_path / "trials" / "0000").mkdir(parents=True)
     (tmp_path / RECORD_NAME).write_text("")
     meta = {"task": "t", "bounds": SearchSpace.from_bounds([0.6, 1.4], limits=[0.6, 1.4]).bounds, "method": "ours"}
-    with pytest.raises(CodesignError, match="no record"):
+    with pytest.raises(UserError, match="no record"):
         TrialRecord(tmp_path, meta)
     assert (tmp_path / RECORD_NAME).read_text() == "" and (tmp_path / "trials" / "0000").is_dir()
 
@@ -308,7 +308,7 @@ def test_a_run_dir_that_cannot_be_created_is_refused_before_the_evaluation(tmp_p
 
 
 def test_a_record_line_with_a_xi_of_another_length_is_one_clear_error(tmp_path):
-    from codesign.space import CodesignError, SearchSpace
+    from codesign.space import SearchSpace
     from codesign.record import TrialRecord
 
     space = SearchSpace.from_bounds([0.6, 1.4], limits=[0.6, 1.4])
@@ -316,5 +316,5 @@ def test_a_record_line_with_a_xi_of_another_length_is_one_clear_error(tmp_path):
     with TrialRecord(tmp_path, meta) as rec:
         rec.append({"type": "pending", "trial": 0, "attempt": 0, "source": "sobol", "xi": [1.0, 1.0],
                     "xi_unit": [0.5, 0.5], "bo_s": 0.0})
-    with pytest.raises(CodesignError, match="record damaged"):
+    with pytest.raises(UserError, match="record damaged"):
         read_record(tmp_path / RECORD_NAME)

@@ -11,7 +11,8 @@ import pytest
 
 from codesign.loop import CodesignLoop
 from codesign.record import TrialRecord
-from codesign.space import CodesignError, SearchSpace
+from codesign.space import SearchSpace
+from envs.errors import UserError
 from tests.conf import fast_bo, loop_settings
 
 OPT = np.array([0.8, 1.2, 1.1, 0.7])  # interior optimum, away from the Sobol points' typical spread
@@ -125,11 +126,11 @@ def test_inferred_noise_when_stderr_missing(tmp_path):
 
 
 def test_bad_settings_and_bounds():
-    with pytest.raises(CodesignError, match="inverted"):
+    with pytest.raises(UserError, match="inverted"):
         SearchSpace.from_bounds([1.2, 0.8], limits=[0.6, 1.4])
-    with pytest.raises(CodesignError, match="outside the template limits"):
+    with pytest.raises(UserError, match="outside the template limits"):
         SearchSpace.from_bounds([0.5, 1.4], limits=[0.6, 1.4])
-    with pytest.raises(CodesignError):
+    with pytest.raises(UserError):
         loop_settings(n_trials=0, n_init=1, seed=0).check()
 
 
@@ -157,7 +158,7 @@ def test_failure_streak_stops_the_run_and_resume_continues(tmp_path):
     space = SearchSpace.from_bounds([0.6, 1.4], limits=[0.6, 1.4])
     settings = loop_settings(n_trials=10, n_init=3, seed=1, max_consecutive_failures=3)
     with TrialRecord(tmp_path, _meta(space)) as rec:
-        with pytest.raises(CodesignError, match="3 trials in a row failed.*layout mismatch"):
+        with pytest.raises(UserError, match="3 trials in a row failed.*layout mismatch"):
             CodesignLoop(rec, space, broken, settings, FAST_BO, log=lambda s: None).run()
         assert len(rec.finished()) == 3 and not rec.pending()
     with TrialRecord(tmp_path, _meta(space)) as rec:  # fixed: the run goes on from trial 3

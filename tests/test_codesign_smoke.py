@@ -10,10 +10,10 @@ from pathlib import Path
 
 import pytest
 
-from codesign.config import compose_config
 from codesign.heatmap import run_heatmap
 from codesign.record import RECORD_NAME, finished_trials, read_record
 from codesign.run import run_codesign
+from envs.config import compose
 
 pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[1]
@@ -63,7 +63,7 @@ def test_codesign_cli_end_to_end(generalist, tmp_path):
 def test_the_demo_takes_the_configured_checkpoint_not_any_newest_file(tmp_path):
     from codesign.demo import REPO_ROOT, shipped_checkpoint
 
-    path, extra = shipped_checkpoint(compose_config("codesign", []).checkpoint)
+    path, extra = shipped_checkpoint(compose("codesign", []).checkpoint)
     assert path == str(REPO_ROOT / "checkpoints" / "generalist" / "model.pt")
     assert "algo=dreg" in extra and "algo.actor.hidden_dims=[512, 256, 128]" in extra  # the checkpoint's layout
     assert shipped_checkpoint(tmp_path / "absent.pt") is None and shipped_checkpoint(None) is None
@@ -71,11 +71,11 @@ def test_the_demo_takes_the_configured_checkpoint_not_any_newest_file(tmp_path):
 
 def test_online_pcodp_evaluates_the_generalist(generalist, tmp_path):
     """Online-PCODP, with each candidate in its own process and a batch of 2 run side by side."""
-    cfg = compose_config("codesign", ["experiment=smoke", f"checkpoint={generalist}", f"run_dir={tmp_path}",
-                                      "task=high_jump", "codesign.method=online_pcodp", "codesign.n_trials=2",
-                                      "codesign.n_init=2", "codesign.q=2", "codesign.workers=2",
-                                      "codesign.candidate_mode=subprocess", "codesign.evaluate.env.num_envs=4",
-                                      "codesign.report=false"])
+    cfg = compose("codesign", ["experiment=smoke", f"checkpoint={generalist}", f"run_dir={tmp_path}",
+                               "task=high_jump", "codesign.method=online_pcodp", "codesign.n_trials=2",
+                               "codesign.n_init=2", "codesign.q=2", "codesign.workers=2",
+                               "codesign.candidate_mode=subprocess", "codesign.evaluate.env.num_envs=4",
+                               "codesign.report=false"])
     run_codesign(cfg, log=lambda s: None)
     fin = finished_trials(read_record(tmp_path / RECORD_NAME)[1])
     assert [t["status"] for t in fin] == ["done", "done"], [t.get("error") for t in fin]
@@ -86,8 +86,8 @@ def test_online_pcodp_evaluates_the_generalist(generalist, tmp_path):
 
 
 def test_heatmap_small_grid(generalist, tmp_path):
-    cfg = compose_config("heatmap", ["experiment=smoke", f"checkpoint={generalist}", f"out_dir={tmp_path}",
-                                     "heatmap.grid=[0.6,1.4,2]"])
+    cfg = compose("heatmap", ["experiment=smoke", f"checkpoint={generalist}", f"out_dir={tmp_path}",
+                              "heatmap.grid=[0.6,1.4,2]"])
     run_heatmap(cfg, log=lambda s: None)
     rows = (tmp_path / "heatmap.csv").read_text().splitlines()
     assert len(rows) == 1 + 4
@@ -96,3 +96,4 @@ def test_heatmap_small_grid(generalist, tmp_path):
                                             ("1.4000", "1.4000")]
     assert all(c[8] == "done" for c in cells), rows
     assert (tmp_path / "heatmap.png").read_bytes().startswith(b"\x89PNG")
+

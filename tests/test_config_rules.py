@@ -12,8 +12,9 @@ import re
 import pytest
 from omegaconf import OmegaConf
 
-from envs.config import CONF_DIR, ConfigError, compose
-from parkour.config_rules import RULES, Free, RuleError, check_config, covered, leaves, rule_for
+from envs.config import CONF_DIR, compose
+from envs.errors import UserError
+from parkour.config_rules import RULES, Free, check_config, covered, leaves, rule_for
 
 JOBS = ["pretrain", "finetune", "evaluate", "diagnose", "play", "codesign", "heatmap", "offline"]
 
@@ -85,7 +86,7 @@ def _matches(pattern: str, key: str) -> bool:
 
 def test_every_default_obeys_its_rule(configs):
     for name, plain in configs:
-        check_config(plain)  # raises RuleError naming the key
+        check_config(plain)  # raises UserError naming the key
 
 
 def test_a_word_for_any_covered_number_is_refused_with_the_key_named(configs):
@@ -101,7 +102,7 @@ def test_a_word_for_any_covered_number_is_refused_with_the_key_named(configs):
             for k in path:
                 node = node[k]
             node[last] = "five"
-            with pytest.raises(RuleError, match=re.escape(key) + " must be"):
+            with pytest.raises(UserError, match=re.escape(key) + " must be"):
                 check_config(bad)
             refused.add(key)
     assert len(refused) > 200  # every numeric key, once
@@ -126,13 +127,13 @@ def test_rules_accept_and_refuse(key, value, ok):
     if ok:
         rule.check(key, value)
     else:
-        with pytest.raises(RuleError, match=key):
+        with pytest.raises(UserError, match=key):
             rule.check(key, value)
 
 
 def test_cross_key_rules():
     check_config({"codesign": {"n_init": 5, "n_trials": 5}})
-    with pytest.raises(RuleError, match="codesign.n_init .* codesign.n_trials"):
+    with pytest.raises(UserError, match="codesign.n_init .* codesign.n_trials"):
         check_config({"codesign": {"n_init": 6, "n_trials": 5}})
 
 
@@ -143,12 +144,12 @@ def test_cross_key_rules():
     ("algo=nromal", "Did you mean algo=normal?"),
 ])
 def test_a_misspelt_key_or_option_gets_the_closest_one(override, hint):
-    with pytest.raises(ConfigError) as e:
+    with pytest.raises(UserError) as e:
         compose("pretrain", [override])
     assert hint in str(e.value) and len(str(e.value).splitlines()) == 1
 
 
 def test_no_hint_when_nothing_is_close():
-    with pytest.raises(ConfigError) as e:
+    with pytest.raises(UserError) as e:
         compose("pretrain", ["qqq_zzz=1"])
     assert "Did you mean" not in str(e.value) and "qqq_zzz" in str(e.value)

@@ -8,8 +8,8 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
-from codesign.config import compose_config
 from codesign.fitness import EnvCache, fitness_meta, role_config
+from envs.config import compose
 from parkour import api
 from parkour.course import course_config, describe, reward_source
 
@@ -40,7 +40,7 @@ def test_every_candidate_is_evaluated_on_the_same_course_tiles_past_the_training
     """The co-design's evaluation env (EnvCache, as api.evaluate builds its own): robots over both levels of the
     smoke terrain, gaps wider than the fine-tune's curriculum ever shows, identical for two candidates' ξ; the
     fine-tune env of the same config keeps the curriculum's initial levels and the training range."""
-    cfg = compose_config("codesign", [*SMOKE, "task=long_jump", "codesign.evaluate.env.num_envs=8"])
+    cfg = compose("codesign", [*SMOKE, "task=long_jump", "codesign.evaluate.env.num_envs=8"])
     ev_a = EnvCache().get("evaluate", role_config(cfg, "evaluate"), [1.0] * 4)
     ev_b = EnvCache().get("evaluate", role_config(cfg, "evaluate"), [0.7, 0.8, 1.3, 1.2])
     for a, b in zip(_tiles(ev_a), _tiles(ev_b)):
@@ -65,5 +65,5 @@ def test_fitness_meta_says_whether_the_reward_is_the_policys_own(tmp_path):
     OmegaConf.save(paper, tmp_path / "config.yaml")
     rs = reward_source(cfg, str(ck))
     assert rs["as_trained"] is False and "goal_tracking_normalized" in rs["differs"]
-    meta = fitness_meta(compose_config("codesign", [*SMOKE, "codesign.evaluate.env.num_envs=16"]), str(ck))
+    meta = fitness_meta(compose("codesign", [*SMOKE, "codesign.evaluate.env.num_envs=16"]), str(ck))
     assert meta["robots"] == 16 and meta["reward"]["as_trained"] is False

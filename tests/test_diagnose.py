@@ -12,8 +12,8 @@ import pytest
 import torch
 
 from envs import terrain as T
+from envs.errors import UserError
 from parkour import diagnose as D
-from parkour.errors import JobError
 
 ROOT = Path(__file__).resolve().parents[1]
 GENERALIST = ROOT / "checkpoints" / "generalist" / "model.pt"
@@ -32,9 +32,9 @@ def test_spread_puts_as_many_robots_on_each_type_over_every_level():
 def test_level_and_types_select_the_tiles():
     lv, col = D.place(TILES, 12, "level", 2, ["platform", "step"], None, 0)
     assert (lv == 2).all() and set(TILES[lv, col].tolist()) == {T.TYPE_ID["platform"], T.TYPE_ID["step"]}
-    with pytest.raises(JobError, match="stairs"):
+    with pytest.raises(UserError, match="stairs"):
         D.place(TILES, 4, "level", 0, ["stairs"], None, 0)
-    with pytest.raises(JobError, match="levels 0..3"):
+    with pytest.raises(UserError, match="levels 0..3"):
         D.place(TILES, 4, "level", 4, None, None, 0)
 
 
@@ -42,7 +42,7 @@ def test_training_samples_the_saved_robots_tiles():
     saved = {"terrain_levels": np.array([3, 3, 1, 0]), "terrain_cols": np.array([0, 0, 1, 4])}
     lv, col = D.place(TILES, 50, "training", 0, ["gap", "platform"], saved, 0)
     assert set(zip(lv.tolist(), col.tolist())) == {(3, 0), (1, 1)}
-    with pytest.raises(JobError, match="no curriculum state"):
+    with pytest.raises(UserError, match="no curriculum state"):
         D.place(TILES, 4, "training", 0, None, None, 0)
 
 
@@ -56,7 +56,7 @@ def test_the_training_curriculum_is_read_with_the_terrain_it_was_trained_on():
     assert list(report) == ["platform"] and report["platform"]["robots"] == 4
     assert set(D.training_curriculum({"env_state": {k: saved[k] for k in ("terrain_levels", "terrain_cols")}},
                                      TILES)) == {"gap", "platform", "hurdle", "step"}
-    with pytest.raises(JobError, match="another terrain"):
+    with pytest.raises(UserError, match="another terrain"):
         D.place(TILES, 4, "training", 0, None, saved, 0)
     lv, col = D.place(trained, 4, "training", 0, None, saved, 0)          # on its own terrain it replays them
     assert len(lv) == 4 and set(zip(lv.tolist(), col.tolist())) <= {(0, 0), (1, 1), (2, 2), (3, 3)}

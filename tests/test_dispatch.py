@@ -21,12 +21,12 @@ import numpy as np
 import pytest
 
 from codesign import bo
-from codesign.config import compose_config
 from codesign.dispatch import SubmititDispatch, build_dispatch
-from codesign.fitness import CandidateError
 from codesign.record import TrialRecord, read_record
 from codesign.run import run_codesign
-from codesign.space import CodesignError, SearchSpace
+from codesign.space import SearchSpace
+from envs.config import compose
+from envs.errors import TrialError, UserError
 
 # The job processes unpickle these functions; pytest's module name is not importable there, so ship them by value.
 cloudpickle.register_pickle_by_value(sys.modules[__name__])
@@ -51,14 +51,14 @@ def flaky(xi, trial_dir):
     """Trial 1 raises (with the timings it reached), trial 2's process dies outright, the others succeed."""
     name = Path(trial_dir).name
     if name == "0001":
-        raise CandidateError("fine-tune failed: boom", finetune_s=1.5, iterations=3)
+        raise TrialError("fine-tune failed: boom", finetune_s=1.5, iterations=3)
     if name == "0002":
         os._exit(9)  # no exception, no result file: a segfault / OOM kill as submitit sees it
     return {"fitness": bowl(xi), "stderr": 0.05, "pid": os.getpid()}
 
 
 def _cfg(run_dir, *extra):
-    return compose_config("codesign", [*FAST, f"run_dir={run_dir}", *extra])
+    return compose("codesign", [*FAST, f"run_dir={run_dir}", *extra])
 
 
 def _finals(run_dir):
@@ -118,14 +118,13 @@ def test_failed_and_dead_jobs_are_failed_trials_and_resume_neither_repeats_nor_l
 KILLED_RUN = r"""
 import signal, sys, time
 signal.signal(signal.SIGINT, signal.default_int_handler)  # Ctrl-C even when started in the background
-from codesign.config import compose_config
 from codesign.run import run_codesign
 
 def sleepy(xi, trial_dir):
     time.sleep(300)
     return {"fitness": 0.0}
 
-run_codesign(compose_config("codesign", sys.argv[1:]), fitness=sleepy)
+run_codesign(compose("codesign", sys.argv[1:]), fitness=sleepy)
 """
 
 
@@ -211,11 +210,11 @@ def test_gpu_pool_queues_candidates_beyond_the_gpus(tmp_path):
 
 
 def test_dispatch_config_errors(tmp_path):
-    with pytest.raises(CodesignError, match="device=cuda:0"):
+    with pytest.raises(UserError, match="device=cuda:0"):
         build_dispatch(_cfg(tmp_path, "codesign.dispatch=gpus", "codesign.dispatcher.gpus=[0]"), slow_bowl)
-    with pytest.raises(CodesignError, match="dispatch must be one of"):
+    with pytest.raises(UserError, match="dispatch must be one of"):
         build_dispatch(_cfg(tmp_path, "codesign.dispatch=cloud"), slow_bowl)
-    with pytest.raises(CodesignError, match="hides every GPU"):
+    with pytest.raises(UserError, match="hides every GPU"):
         build_dispatch(_cfg(tmp_path, "codesign.dispatch=submitit_local", "device=cuda:0"), slow_bowl)
     assert build_dispatch(_cfg(tmp_path), slow_bowl) is None  # dispatch=local: today's path, no wrapper
 
@@ -237,5 +236,5 @@ def test_slurm_executor_gets_partition_time_and_gpus(tmp_path, monkeypatch):
                  "#SBATCH --cpus-per-task=6", "#SBATCH --mem=32GB", "#SBATCH --gres=gpu:a100:1",
                  "#SBATCH --job-name=codesign-candidate", "module load cuda"):
         assert line in text, (line, text)
-    with pytest.raises(CodesignError, match="device=cuda:0"):
+    with pytest.raises(UserError, match="device=cuda:0"):
         build_dispatch(_cfg(tmp_path, "codesign.dispatch=slurm"), slow_bowl)  # device=cpu but a GPU per job

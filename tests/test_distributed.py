@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
+from envs.errors import UserError
 from parkour import api, distributed as D
-from parkour.errors import JobError
 
 REPO = Path(__file__).resolve().parents[1]
 TORCHRUN = Path(sys.executable).with_name("torchrun")
@@ -38,7 +38,7 @@ def test_rank_info_from_torchrun_variables():
     assert D.is_main_process({"WORLD_SIZE": "1", "RANK": "5"})  # one process: always the writer
     for bad in ({"WORLD_SIZE": "two"}, {"WORLD_SIZE": "2", "RANK": "2"}, {"WORLD_SIZE": "2", "LOCAL_RANK": "-1"},
                 {"WORLD_SIZE": "0"}):
-        with pytest.raises(D.DistributedError):
+        with pytest.raises(UserError):
             D.rank_info(bad)
 
 
@@ -47,13 +47,13 @@ def test_rank_device_is_cuda_local_rank_or_a_clear_error():
     assert D.rank_device("cpu", D.RankInfo()) == "cpu"  # not distributed: untouched
     for req in ("cuda", "auto", "cuda:1"):
         assert D.rank_device(req, r1, cuda_available=True, cuda_count=2) == "cuda:1"
-    with pytest.raises(D.DistributedError, match="pass device=cuda"):
+    with pytest.raises(UserError, match="pass device=cuda"):
         D.rank_device("cuda:0", r1, cuda_available=True, cuda_count=2)  # every rank on GPU 0: wrong
-    with pytest.raises(D.DistributedError, match="pass device=cuda"):
+    with pytest.raises(UserError, match="pass device=cuda"):
         D.rank_device("cpu", r1, cuda_available=True, cuda_count=2)
-    with pytest.raises(D.DistributedError, match="needs CUDA"):
+    with pytest.raises(UserError, match="needs CUDA"):
         D.rank_device("cuda", r1, cuda_available=False, cuda_count=0)
-    with pytest.raises(D.DistributedError, match="only 1 CUDA device"):
+    with pytest.raises(UserError, match="only 1 CUDA device"):
         D.rank_device("cuda", r1, cuda_available=True, cuda_count=1)
 
 
@@ -63,7 +63,7 @@ def test_rank_dependent_seed_and_config():
     cfg = OmegaConf.create({"seed": 7, "device": "cpu"})
     same, info = D.configure(cfg, D.RankInfo())
     assert same is cfg and not info.distributed  # outside torchrun nothing changes
-    with pytest.raises(JobError, match="needs CUDA|pass device=cuda"):  # CPU torch here: one line for the CLI
+    with pytest.raises(UserError, match="needs CUDA|pass device=cuda"):  # CPU torch here: one line for the CLI
         D.configure(OmegaConf.create({"seed": 7, "device": "cuda"}), D.RankInfo(2, 1, 1))
 
 

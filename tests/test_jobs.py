@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 import torch
 
-from parkour import api, cli, errors, jobs
+from envs.errors import UserError
+from parkour import api, cli, interrupts, jobs
 from parkour.checkpoints import list_checkpoints
-from parkour.errors import JobError
 from parkour.job_config import resume_overrides, with_xi
 
 REPO = Path(__file__).resolve().parents[1]
@@ -211,7 +211,7 @@ def test_resume_may_change_where_and_how_fast_but_not_what(tmp_path):
                                       "cuda_tf32=false", "torch_threads=1", "env.num_envs=6144"])
     assert got == ["env.num_envs=6144", "device=cpu", "cuda_tf32=false", "torch_threads=1"]
     for changes_the_run in ("env.num_envs=64", "algo.gamma_reg=0.9", "sim.iterations=4"):
-        with pytest.raises(JobError, match="would change it"):
+        with pytest.raises(UserError, match="would change it"):
             resume_overrides(tmp_path, [changes_the_run])
 
 
@@ -296,7 +296,7 @@ def test_ship_strips_the_optimizer_and_the_shipped_policy_fine_tunes(pretrained,
     assert steps == [0, 1, 2]
     legs = [ship.summary(run, 1)["training_s"], ship.summary(cont, 2)["training_s"]]
     assert f"{sum(legs):.0f} s collection" in (two / "MODEL_CARD.md").read_text() and legs[0] > 0
-    with pytest.raises(JobError, match="no model_"):
+    with pytest.raises(UserError, match="no model_"):
         ship.ship(tmp_path / "empty", tmp_path / "x", None, "cpu", [])
 
 
@@ -319,7 +319,7 @@ def test_sigterm_saves_the_last_iteration_and_a_second_one_is_ignored(tmp_path):
 
 
 def test_after_the_first_sigterm_further_ones_are_ignored():
-    previous = signal.signal(signal.SIGTERM, errors._raise_interrupt)
+    previous = signal.signal(signal.SIGTERM, interrupts._raise_interrupt)
     try:
         with pytest.raises(KeyboardInterrupt):
             os.kill(os.getpid(), signal.SIGTERM)
@@ -339,7 +339,7 @@ def test_a_checkpoint_loads_into_any_algo_of_its_learner_class():
     dreg = {"infos": {"algo": "dreg", "algo_class": "parkour.algorithms:GammaRegPPO"}}
     for algo in ("normal", "dreg"):
         precheck_algo(dreg, "m.pt", api.load_config("finetune", [*SMOKE, f"algo={algo}"]))
-    with pytest.raises(errors.JobError, match="algo=dreg"):
+    with pytest.raises(UserError, match="algo=dreg"):
         precheck_algo(dreg, "m.pt", api.load_config("finetune", [*SMOKE, "algo=ppg"]))
-    with pytest.raises(errors.JobError, match="algo=dreg"):  # an old checkpoint without its class: names decide
+    with pytest.raises(UserError, match="algo=dreg"):  # an old checkpoint without its class: names decide
         precheck_algo({"infos": {"algo": "dreg"}}, "m.pt", api.load_config("finetune", SMOKE))

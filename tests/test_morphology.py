@@ -7,6 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yourdfpy
+
+from envs.errors import UserError
 from tests.conf import group
 from omegaconf import OmegaConf
 
@@ -93,13 +95,13 @@ def test_hash_is_stable_and_cache_reuses(tmp_path):
 
 @pytest.mark.parametrize("bad", [(1.5, 1, 1, 1), (1, 1, 1), (1, 1, 1, 0.59), (1, float("nan"), 1, 1)])
 def test_bad_xi_raises(bad):
-    with pytest.raises(M.MorphologyError):
+    with pytest.raises(UserError):
         M.validate_xi(bad, BOUNDS)
 
 
 @pytest.mark.parametrize("bounds", [(1.4, 0.6), (0.1, 1.4), ("a", 1)])
 def test_bad_bounds_raise(bounds):
-    with pytest.raises(M.MorphologyError):
+    with pytest.raises(UserError):
         M.validate_bounds(bounds)
 
 

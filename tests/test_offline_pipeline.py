@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from codesign.offline import run as offline_run
-from codesign.space import CodesignError
+from envs.errors import UserError
 
 MORPHS = "offline.morphologies=[[0.8,0.8,1.2,1.2],[1.2,1.2,0.8,0.8]]"
 TINY = ["experiment=smoke", MORPHS, "offline.collect_steps=30", "offline.save_every=5",
@@ -86,7 +86,7 @@ def test_td3bc_pipeline_resumes_and_gives_an_evaluable_policy(generalist, tmp_pa
     assert float(row.split(",")[-2]) == pytest.approx(cells[[0, 3]].mean(), abs=1e-3)  # cells (0.8,0.8), (1.2,1.2)
 
     # another config in the same out_dir is refused and leaves it as it was
-    with pytest.raises(CodesignError, match="morphologies"):
+    with pytest.raises(UserError, match="morphologies"):
         offline_run.main_job(_cfg(generalist, out, "offline.expert_iterations=1",
                                   "offline.morphologies=[[1.0,1.0,1.0,1.0]]"), log=lambda m: None)
     assert {p.name: p.stat().st_mtime_ns for p in (out / "shards").iterdir()} == stamps
@@ -95,7 +95,7 @@ def test_td3bc_pipeline_resumes_and_gives_an_evaluable_policy(generalist, tmp_pa
 def test_eat_policy_feeds_rewards_back_and_methods_check_the_checkpoint_kind(generalist, tmp_path):
     from codesign.offline import policy as policies
     from codesign.offline.dt import DTPolicy
-    from codesign.checkpoints import resolve_checkpoint
+    from codesign.fitness import resolve_checkpoint
     from parkour import api
 
     cfg_eat = _cfg(generalist, tmp_path / "eat", "offline.method=eat", "offline.expert_iterations=0",
@@ -132,11 +132,11 @@ def test_eat_policy_feeds_rewards_back_and_methods_check_the_checkpoint_kind(gen
         return OmegaConf.create({"checkpoint": str(ck)})
 
     assert resolve_checkpoint(cfg(model), "eat") == str(model.resolve())
-    with pytest.raises(CodesignError, match="td3bc"):
+    with pytest.raises(UserError, match="td3bc"):
         resolve_checkpoint(cfg(model), "offline_pcodp")
-    with pytest.raises(CodesignError, match="codesign.method=eat"):
+    with pytest.raises(UserError, match="codesign.method=eat"):
         resolve_checkpoint(cfg(model), "ours")
-    with pytest.raises(CodesignError, match="dt model"):
+    with pytest.raises(UserError, match="dt model"):
         resolve_checkpoint(cfg(generalist), "eat")
 
 

@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from envs.config import compose
+
 ROOT = Path(__file__).resolve().parents[1]
 GENERALIST = ROOT / "checkpoints" / "generalist" / "model.pt"
 
@@ -79,10 +81,9 @@ def test_no_renderer_is_one_line_and_exit_2(tmp_path):
 
 def test_the_tile_played_is_named_by_its_type_when_none_is_given():
     from parkour import play
-    from parkour.job_config import compose_job
 
-    cfg, _ = compose_job("play", ["task=long_jump"])
+    cfg, _ = compose("play", ["task=long_jump"], run_dir=True)
     assert play.tile(cfg, None, 2) == (2, 0, "gap")          # the task's first column, by name (frames.json, log)
-    cfg, _ = compose_job("play", [])
+    cfg, _ = compose("play", [], run_dir=True)
     level, col, kind = play.tile(cfg, "step", 1)
     assert level == 1 and kind == "step" and col > 0

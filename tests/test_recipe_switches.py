@@ -13,12 +13,12 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
+from envs import config as envs_config
 from envs import rewards as R
 from envs import terrain as T
 from envs.parkour_env import ParkourEnv
 from envs.task_terms import read_state
 from parkour.checkpoints import adopt_checkpoint_layout
-from parkour.job_config import compose_job
 from tests.conf import group
 from tests.test_parkour_env import compose
 
@@ -127,7 +127,7 @@ def test_change_column_moves_robots_to_other_columns_at_episode_ends(p):
 
 
 def test_a_checkpoint_keeps_the_actor_inputs_it_was_trained_on():
-    cfg = compose_job("evaluate", ["checkpoint=x"])[0]
+    cfg = envs_config.compose("evaluate", ["checkpoint=x"])
     assert list(cfg.runner.obs_groups.actor) == ["policy", "privileged"]
     old = {"infos": {"obs_groups": {"actor": ["policy"], "critic": ["critic"]}}}
     adopted = adopt_checkpoint_layout(cfg, old)
@@ -139,7 +139,7 @@ def test_a_checkpoint_keeps_the_actor_inputs_it_was_trained_on():
 
 def test_a_checkpoint_keeps_the_network_widths_it_was_trained_with():
     # experiment=smoke's small networks against a checkpoint of other widths (e.g. the shipped generalist's)
-    cfg = compose_job("evaluate", ["checkpoint=x", "experiment=smoke"])[0]
+    cfg = envs_config.compose("evaluate", ["checkpoint=x", "experiment=smoke"])
     assert list(cfg.algo.actor.hidden_dims) == [32, 32]
     mlp = lambda *w: {f"mlp.{2 * i}.weight": torch.zeros(o, n) for i, (n, o) in enumerate(zip(w, w[1:]))}  # noqa: E731
     ckpt = {"actor_state_dict": {**mlp(10, 64, 48, 12), "obs_normalizer._mean": torch.zeros(1, 10)},
@@ -154,7 +154,7 @@ def test_the_actor_reads_the_groups_runner_obs_groups_names():
     [policy] only proprioception, scan and history; the critic reads [critic] either way."""
     from parkour.runner import build_runner
 
-    cfg = compose_job("pretrain", ["experiment=smoke", f"env.num_envs={N}"])[0]
+    cfg = envs_config.compose("pretrain", ["experiment=smoke", f"env.num_envs={N}"])
     env = ParkourEnv(cfg, "cpu")
     obs = env.get_observations()
     sizes = {}
@@ -166,3 +166,4 @@ def test_the_actor_reads_the_groups_runner_obs_groups_names():
         assert runner.meta["obs_groups"]["actor"] == actor
     assert sizes[("policy",)] == obs["policy"].shape[-1]
     assert sizes[("policy", "privileged")] == obs["policy"].shape[-1] + obs["privileged"].shape[-1]
+

@@ -19,7 +19,8 @@ from omegaconf import OmegaConf
 from codesign.fitness import ParkourFitness
 from codesign.loop import CodesignLoop
 from codesign.record import RECORD_NAME, TornRecordWarning, TrialRecord, read_record
-from codesign.space import CodesignError, SearchSpace
+from codesign.space import SearchSpace
+from envs.errors import UserError
 from tests.conf import fast_bo, loop_settings
 
 REPO = Path(__file__).resolve().parents[1]
@@ -157,7 +158,7 @@ def test_damaged_middle_line_is_an_error(tmp_path):
     lines = path.read_text().splitlines(keepends=True)
     lines[2] = "garbage\n"
     path.write_text("".join(lines))
-    with pytest.raises(CodesignError, match="line 3"):
+    with pytest.raises(UserError, match="line 3"):
         TrialRecord(tmp_path, META)
 
 
@@ -167,17 +168,17 @@ def test_mismatched_record_is_refused_and_untouched(tmp_path, key, value):
     with rec:
         loop.run()
     before = (tmp_path / RECORD_NAME).read_bytes()
-    with pytest.raises(CodesignError, match=key):
+    with pytest.raises(UserError, match=key):
         TrialRecord(tmp_path, {**META, key: value})
     assert (tmp_path / RECORD_NAME).read_bytes() == before
-    with pytest.raises(CodesignError, match="resume"):
+    with pytest.raises(UserError, match="resume"):
         TrialRecord(tmp_path, META, resume=False)
     assert (tmp_path / RECORD_NAME).read_bytes() == before
 
 
 def test_second_process_on_same_run_dir_is_refused(tmp_path):
     with TrialRecord(tmp_path, META):
-        with pytest.raises(CodesignError, match="another co-design process"):
+        with pytest.raises(UserError, match="another co-design process"):
             TrialRecord(tmp_path, META)
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from envs.errors import UserError
 from parkour.fileio import atomic_write_json
 
 
@@ -22,13 +23,12 @@ def load_settings(name: str) -> dict:
     from omegaconf import OmegaConf
 
     from envs.config import compose
-    from parkour.errors import JobError
     from parkour.job_config import check_values
 
     settings = OmegaConf.to_container(compose(f"experiments/{name}"), resolve=True)
     try:
         check_values(settings, prefix=f"experiments.{name}")
-    except JobError as e:
+    except UserError as e:
         raise SystemExit(f"error: conf/experiments/{name}.yaml: {e}") from None
     return settings
 

@@ -24,6 +24,7 @@ import numpy as np
 
 from codesign.experiments import common as C
 from codesign.experiments import stats as S
+from envs.errors import UserError
 from parkour.runlog import write_csv
 
 
@@ -171,11 +172,10 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("give at least two --checkpoint LABEL=PATH to compare")
     if a.num_morphologies < 2:
         ap.error("--num-morphologies must be >= 2 (a t-test needs two values per policy)")
-    from parkour.errors import JobError
 
     try:
         run(cks, a.num_morphologies, C.parse_overrides(a.overrides), a.out_dir, a.xi_seed, settings)
-    except JobError as e:
+    except UserError as e:
         print(f"dr_comparison: error: {e}", file=sys.stderr)
         return 2
     return 0

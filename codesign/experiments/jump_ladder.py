@@ -25,6 +25,7 @@ import numpy as np
 
 from codesign.experiments import common as C
 from codesign.experiments import stats as S
+from envs.errors import UserError
 from parkour.runlog import write_csv
 
 SUMMARY_KEYS = ("mean_return", "stderr", "goals_reached", "goal_fraction", "fall_rate", "mean_episode_length",
@@ -139,12 +140,10 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--attempts must be >= 1")
     xis = np.array(a.xi if a.xi else settings["default_xi"], dtype=float)
     tasks = {t: settings["tasks"][t] for t in a.task} if a.task else None
-    from envs.morphology import MorphologyError
-    from parkour.errors import JobError
 
     try:
         run(a.checkpoint, xis, a.attempts, C.parse_overrides(a.overrides), a.out_dir, settings, tasks)
-    except (JobError, MorphologyError) as e:
+    except UserError as e:
         print(f"jump_ladder: error: {e}", file=sys.stderr)
         return 2
     return 0

@@ -16,12 +16,12 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from codesign.offline.policy import KINDS
-from codesign.space import CodesignError
+from envs.errors import UserError
 from parkour.fileio import atomic_torch_save
 
 
 def learner_config(cfg: DictConfig):
-    """The learner's dataclass config from offline.<td3bc|dt>; a typo in a key is a CodesignError, raised before
+    """The learner's dataclass config from offline.<td3bc|dt>; a typo in a key is a UserError, raised before
     the (long) data collection rather than after it."""
     from codesign.offline.dt import DTConfig
     from codesign.offline.td3bc import TD3BCConfig
@@ -31,7 +31,7 @@ def learner_config(cfg: DictConfig):
     try:
         return (TD3BCConfig if kind == "td3bc" else DTConfig).from_dict(values)
     except (TypeError, ValueError) as e:
-        raise CodesignError(f"offline.{kind}: {e}") from None
+        raise UserError(f"offline.{kind}: {e}") from None
 
 
 def _learner(kind: str, ds, cfg: DictConfig, device):

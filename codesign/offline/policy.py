@@ -14,12 +14,10 @@ from pathlib import Path
 
 import torch
 
+from envs.errors import UserError
+
 KINDS = {"offline_pcodp": "td3bc", "eat": "dt"}  # codesign.method -> offline_kind
 METHOD_OF = {kind: method for method, kind in KINDS.items()}
-
-
-class OfflineCheckpointError(ValueError):
-    pass
 
 
 def read_offline(path) -> dict | None:
@@ -28,7 +26,7 @@ def read_offline(path) -> dict | None:
     do not modify it."""
     p = Path(str(path))
     if not p.is_file():
-        raise OfflineCheckpointError(f"checkpoint not found: {p}")
+        raise UserError(f"checkpoint not found: {p}")
     st = p.stat()
     return _read(str(p.resolve()), st.st_mtime_ns, st.st_size)
 
@@ -38,42 +36,37 @@ def _read(path: str, mtime_ns: int, size: int) -> dict | None:
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as e:
-        raise OfflineCheckpointError(f"checkpoint {path} is not readable ({type(e).__name__})") from None
+        raise UserError(f"checkpoint {path} is not readable ({type(e).__name__})") from None
     if not isinstance(ckpt, dict) or "offline_kind" not in ckpt:
         return None  # an rsl-rl checkpoint: only the answer is kept, not its (larger) contents
     if ckpt["offline_kind"] not in METHOD_OF:
-        raise OfflineCheckpointError(f"checkpoint {path}: unknown offline_kind {ckpt['offline_kind']!r}")
+        raise UserError(f"checkpoint {path}: unknown offline_kind {ckpt['offline_kind']!r}")
     return ckpt
 
 
 def is_offline(path) -> bool:
     try:
         return read_offline(path) is not None
-    except OfflineCheckpointError:
+    except UserError:
         return False
 
 
-def check_method_checkpoint(path: Path, method: str) -> str:
-    """``path`` (an existing file) checked as the checkpoint codesign.method=``method`` needs: an offline model of
-    its kind for offline_pcodp / eat, an rsl-rl generalist (readable, finite) for the others; its absolute path."""
-    from codesign.space import CodesignError
+def check_method_checkpoint(path: Path, method: str, kind: str) -> str:
+    """``path`` (an existing file) checked as the checkpoint codesign.method=``method`` takes, of ``kind``: an rsl-rl
+    generalist ("generalist": readable, finite) or an offline model of that offline_kind; its absolute path."""
     from parkour.checkpoints import read_checkpoint
-    from parkour.errors import JobError
 
-    try:
-        offline = read_offline(path)
-        if method in KINDS:
-            if offline is None or offline["offline_kind"] != KINDS[method]:
-                raise CodesignError(f"codesign.method={method} needs a {KINDS[method]} model from `python -m "
-                                    f"codesign.offline offline.method={method}`; {path} is not one")
-        elif offline is not None:
-            raise CodesignError(f"{path} is an offline {offline['offline_kind']} model; codesign.method={method} "
-                                f"needs an rsl-rl generalist (for this model use codesign.method="
-                                f"{METHOD_OF[offline['offline_kind']]})")
-        else:
-            read_checkpoint(path)
-    except (JobError, OfflineCheckpointError) as e:
-        raise CodesignError(str(e)) from None
+    offline = read_offline(path)
+    if kind != "generalist":
+        if offline is None or offline["offline_kind"] != kind:
+            raise UserError(f"codesign.method={method} needs a {kind} model from `python -m "
+                            f"codesign.offline offline.method={METHOD_OF[kind]}`; {path} is not one")
+    elif offline is not None:
+        raise UserError(f"{path} is an offline {offline['offline_kind']} model; codesign.method={method} "
+                        f"needs an rsl-rl generalist (for this model use codesign.method="
+                        f"{METHOD_OF[offline['offline_kind']]})")
+    else:
+        read_checkpoint(path)
     return str(Path(path).resolve())
 
 
@@ -103,7 +96,7 @@ class EnvPolicy:
         dev = str(env.device)
         state_dim = int(env.num_obs["policy"]) + int(env.xi.shape[-1])
         if state_dim != int(ckpt["state_dim"]) or int(env.num_actions) != int(ckpt["action_dim"]):
-            raise OfflineCheckpointError(
+            raise UserError(
                 f"offline checkpoint expects state {ckpt['state_dim']} / actions {ckpt['action_dim']}, this env has "
                 f"{state_dim} / {env.num_actions} (observation or terrain config differs from the data's)")
         self.net = policy_network(ckpt, dev)

@@ -26,8 +26,9 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from codesign.config import check_values
 from codesign.offline.policy import KINDS
-from codesign.space import CodesignError
-from parkour.errors import sigterm_as_interrupt
+from envs.config import compose
+from envs.errors import UserError, one_line
+from parkour.interrupts import sigterm_as_interrupt
 
 IDENTITY = ("method", "task", "morphologies", "generalist", "expert_iterations", "collect_steps", "num_envs",
             "stochastic")
@@ -55,7 +56,7 @@ def _morphologies(oc, bounds) -> np.ndarray:
     try:
         return validate_xi_batch(np.atleast_2d(xis), bounds)
     except ValueError as e:
-        raise CodesignError(f"offline.morphologies: {e}") from None
+        raise UserError(f"offline.morphologies: {e}") from None
 
 
 def _meta(cfg: DictConfig, generalist: str, xis: np.ndarray) -> dict:
@@ -72,10 +73,10 @@ def claim(out_dir: Path, meta: dict, resume: bool) -> None:
     if path.exists():
         old = json.loads(path.read_text())
         if not resume:
-            raise CodesignError(f"{out_dir} already holds an offline run (resume=false); pick another out_dir")
+            raise UserError(f"{out_dir} already holds an offline run (resume=false); pick another out_dir")
         diff = [k for k in IDENTITY if old.get(k) != meta.get(k)]
         if diff:
-            raise CodesignError(f"{out_dir} holds an offline run with other {', '.join(diff)}; pick another out_dir")
+            raise UserError(f"{out_dir} holds an offline run with other {', '.join(diff)}; pick another out_dir")
         return
     out_dir.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(meta, indent=1))
@@ -145,9 +146,9 @@ def main_job(cfg: DictConfig, log=print) -> Path:
     check_values(cfg)  # every numeric key, before anything is read from the config
     oc = cfg.offline
     if str(oc.method) not in KINDS:
-        raise CodesignError(f"offline.method must be one of {list(KINDS)}, got {oc.method!r}")
+        raise UserError(f"offline.method must be one of {list(KINDS)}, got {oc.method!r}")
     learner_config(cfg)
-    generalist = check_method_checkpoint(given_checkpoint(cfg, "online_pcodp"), "online_pcodp")
+    generalist = check_method_checkpoint(given_checkpoint(cfg, "online_pcodp"), "online_pcodp", "generalist")
     xis = _morphologies(oc, tuple(cfg.morphology.bounds))
     out_dir = Path(str(cfg.out_dir or f"runs/offline/{cfg.task.name}-{oc.method}")).expanduser().resolve()
     claim(out_dir, _meta(cfg, generalist, xis), bool(cfg.resume))
@@ -161,10 +162,6 @@ def main_job(cfg: DictConfig, log=print) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from envs.morphology import MorphologyError
-    from parkour.errors import JobError, one_line
-    from parkour.job_config import compose_job
-
     argv = sys.argv[1:] if argv is None else list(argv)
     if any(a in ("-h", "--help") for a in argv):
         print(__doc__.strip() + "\n\nHydra overrides of conf/offline.yaml, e.g. offline.method=eat device=cuda:0 "
@@ -172,12 +169,12 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         with sigterm_as_interrupt():  # SIGTERM stops like Ctrl-C: the learner saves
-            cfg, _ = compose_job("offline", argv)
+            cfg, _ = compose("offline", argv, run_dir=True)
             with open_dict(cfg):
                 cfg.job = "offline"
             main_job(cfg)
         return 0
-    except (CodesignError, JobError, MorphologyError) as e:
+    except UserError as e:
         print(f"codesign.offline: error: {one_line(e)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

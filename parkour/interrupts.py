@@ -1,6 +1,6 @@
-"""The error of bad input to a job, the one-line form every user-facing message takes, and SIGTERM as Ctrl-C.
+"""SIGTERM as Ctrl-C: a scheduler's kill stops a job the way an interrupt does.
 
-A dependency-free leaf: parkour.distributed and the codesign side import it without pulling in torch or rsl-rl.
+A dependency-free leaf: parkour's command lines and the codesign side import it without pulling in torch or rsl-rl.
 """
 
 from __future__ import annotations
@@ -8,14 +8,6 @@ from __future__ import annotations
 import contextlib
 import signal
 import threading
-
-
-class JobError(Exception):
-    """Bad input to a job (config, checkpoint, ξ, run dir); the message is a single line."""
-
-
-def one_line(msg) -> str:
-    return " ".join(str(msg).split())
 
 
 def _raise_interrupt(signum, frame):
