@@ -33,7 +33,8 @@ from envs.sim_build import (MORPH_FLAGS, base_quat_xyzw, build_model, mujoco_per
 from envs.sim_kernels import count_solver_limits, pd_torque, read_state
 
 log = logging.getLogger(__name__)
-# Newton 1.8 declares mujoco ~=3.17 but runs with the pinned mujoco 4.0.1 / mujoco-warp 4.0.0 (newton-1.8 note)
+# Newton 1.8's metadata asks for mujoco ~=3.17 and mujoco-warp ~=3.17; pyproject.toml pins mujoco 4.0.1 and mujoco-warp
+# 4.0.0, which SolverMuJoCo runs with (the whole test suite does), so its version warning at every build is noise
 warnings.filterwarnings("ignore", message="MuJoCo dependency version mismatch", category=newton.NewtonWarning)
 
 

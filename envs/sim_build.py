@@ -9,8 +9,9 @@ Why the fixed foot joints are collapsed: SolverMuJoCo maps joint_X_p to MuJoCo's
 bodies that own a MuJoCo joint (``update_joint_transforms_kernel`` iterates MuJoCo joints), so a foot body hanging on a
 fixed joint keeps world 0's position in every world (measured: world 1 kept -0.2 m after writing -0.3 m). With the
 foot merged into the calf, the foot is a sphere shape on the calf whose per-world position is ``shape_transform``,
-which SolverMuJoCo does write per world (``geom_pos``). Newton's own merge puts the merged inertia about the wrong
-point (newton-1.8 note, pitfall 3), so the merged calf+foot inertials are computed here, in every world.
+which SolverMuJoCo does write per world (``geom_pos``). Newton 1.8's own merge (``ModelBuilder.collapse_fixed_joints``)
+adds the child's inertia shifted by the fixed joint's offset from the parent's frame origin, not about the merged
+centre of mass, so the merged calf+foot inertials are computed here, in every world.
 """
 
 from __future__ import annotations

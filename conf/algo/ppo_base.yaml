@@ -19,8 +19,8 @@ num_mini_batches: 4
 max_grad_norm: 1.0
 optimizer: adam
 # CUDA graphs for the PPO side (docs/performance.md, "CUDA graphs"), used on CUDA only; the CPU runs rsl-rl's
-# own update and act. Checked against rsl-rl eagerly on the CPU and captured on an H200 (tests/test_graphed_update.py:
-# the same parameters, learning rate and actions).
+# own update and act. tests/test_graphed_update.py checks them against rsl-rl: the same parameters, learning rate and
+# actions.
 # cuda_graph_update: the update's mini-batch step as one CUDA graph (parkour/algorithms/graphed_update.py), the same
 # step as rsl-rl's without host syncs; configurations it does not cover use rsl-rl's PPO.update.
 cuda_graph_update: true

@@ -1,6 +1,8 @@
 # Co-design loop settings (codesign/): BoTorch SingleTaskGP + qLogNoisyExpectedImprovement on the unit cube.
-method: ours                  # ours: fine-tune then evaluate | online_pcodp: evaluate the generalist as is
-                              # | scratch: standard training from scratch per candidate (costly)
+# How a candidate's policy is made (codesign.fitness.METHODS): ours: the generalist fine-tuned on it | online_pcodp:
+# the generalist as is | scratch: standard training from scratch (costly) | offline_pcodp, eat: an offline model of
+# python -m codesign.offline as is. A new method is one function (docs/extending.md).
+method: ours
 n_trials: 30                  # total trials, Sobol ones included (paper: 30 candidates)
 n_init: 5                     # scrambled Sobol initial design (seed = top-level seed)
 q: 1                          # candidates per BO round; q > 1 proposes a batch evaluated side by side
@@ -26,7 +28,7 @@ bo:
 finetune: {}
 evaluate:
   env:
-    num_envs: 256             # N robots in the fitness (paper eq. 2), as evaluate.yaml
+    num_envs: 256             # N robots in the fitness (paper eq. 4), as evaluate.yaml
 # Where the candidates of a batch run (codesign/dispatch.py, docs/scaling.md). local: as set by candidate_mode above.
 # submitit_local | gpus | slurm: one submitit job per candidate, q of them at once (codesign.workers is raised to q).
 dispatch: local               # local | submitit_local | gpus | slurm

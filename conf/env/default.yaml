@@ -10,8 +10,8 @@ cuda_graph: true                # on CUDA, replay the env's two static-shape pha
 # The resets of a step as a masked reset of every done world: no host sync in the step, and on CUDA one more
 # captured graph. Logs are then emitted every step (zeros with episodes_done 0 in a step where no episode ended).
 # auto = on where the env replays CUDA graphs, off on the CPU (there it would write every world's boxes each step and
-# log zeros in the many steps of a small run where no episode ends). On by default on CUDA: its CUDA test passes on an
-# H200, and with the three other graph switches PPO goes from 306-386 k to 677 k samples/s (docs/performance.md).
+# log zeros in the many steps of a small run where no episode ends). On CUDA, with the three other graph switches,
+# PPO runs at 677 k samples/s against 306-386 k eagerly on an H200 (docs/performance.md).
 reset_in_graph: auto            # true | false | auto
 spawn:
   height_margin: 0.03           # spawn the trunk this far above its analytic standing height (per ξ)
@@ -52,7 +52,7 @@ terrain:
     amplitude: [0.01, 0.03]     # per tile a ~ U(amplitude); each piece at U(-a, a) [m]
     piece: [0.4, 0.8]           # piece length U [m]
   # boxes + CUDA graphs: after resets, one graphed write of every world's boxes instead of an eager write per reset.
-  # Used only where the env replays CUDA graphs (the CPU keeps the eager write). CUDA test passes on an H200.
+  # Used only where the env replays CUDA graphs (the CPU keeps the eager write).
   boxes_in_graph: true
 scan:                           # EP measured points, relative to the base, yaw-rotated
   x: [-0.45, 1.2, 12]

@@ -1,8 +1,8 @@
 # Reward recipe (env/rewards=extreme_parkour, the default): the paper's 12 terms and weights (its Appendix table,
 # which are Extreme Parkour's) with the three parts of EP's code that the table leaves out. Why the default: with the
 # table alone a robot that stands in front of an obstacle keeps 35 % of a moving robot's reward per step (yaw tracking
-# pays while standing; measured on the 6000-iteration generalist trained with env/rewards=paper), and the policy
-# learnt to park there. EP's collision and stumble penalties zero the (clipped) step reward of a robot pressed against
+# pays while standing; measured on a generalist trained with env/rewards=paper), and such a policy learns to park
+# there. EP's collision and stumble penalties zero the (clipped) step reward of a robot pressed against
 # an obstacle face, and its goal normalisation makes progress worth the same at every command speed.
 only_positive: true           # EP clips the summed step reward at 0
 clearance_above_level: 3      # EP: the feet-edge term is active only on terrain levels > 3

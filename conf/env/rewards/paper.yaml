@@ -1,5 +1,5 @@
 # Reward recipe env/rewards=paper: the paper's Appendix table as printed, 12 terms, goal tracking without EP's
-# division by v_cmd, every term on every tile. The shipped generalist before the EP recipe was trained with this.
+# division by v_cmd, every term on every tile.
 defaults:
   - extreme_parkour
   - _self_
