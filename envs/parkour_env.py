@@ -123,7 +123,7 @@ class ParkourEnv(VecEnv):
     # dynamics that dr.physical.resample_on_reset redraws at resets
     SNAPSHOT_DYNAMICS = ("friction", "added_mass", "com_offset", "motor_strength")
 
-    # ---- every attribute of an env, set in __init__ and the _build_* / _init_* steps it calls, in that order ----
+    # ---- every attribute of an env, set in __init__ and the _init_* / _build_* steps it calls ----
     cfg: DictConfig
     env_cfg: _Plain                      # cfg.env, cfg.task, cfg.dr, cfg.env.rewards as plain dicts (read per step)
     task_cfg: _Plain
@@ -225,9 +225,9 @@ class ParkourEnv(VecEnv):
         self._rng = np.random.default_rng(seed)
         self._gen = torch.Generator(device=self.device)
         self._gen.manual_seed(seed)
+        self._init_rewards()
         self._build_terrain()
         self._build_sim()
-        self._init_rewards()
         self._init_buffers()
         self.reset()
 
@@ -291,7 +291,8 @@ class ParkourEnv(VecEnv):
         self.push_interval = int(round(float(dr.push.interval_s) / self.dt)) if bool(dr.push.enabled) else 0
 
     def _init_rewards(self) -> None:
-        """Every registered reward term's weight (env.rewards.scales), and the episode sums of those that count."""
+        """Every registered reward term's weight (env.rewards.scales), and the episode sums of those that count;
+        first, so that a bad weight is refused before anything is built."""
         rc = self.reward_cfg
         missing = [k for k in R.TERMS if k not in rc.scales]
         if missing:
@@ -304,7 +305,7 @@ class ParkourEnv(VecEnv):
         if unknown:
             raise ValueError(f"env.rewards.obstacle_tile_scale: unknown reward term(s) {unknown}; "
                              f"known: {tuple(R.TERMS)}")
-        if self.reward_scales["collision"] != 0.0 and self.sim.body_contact_force is None:
+        if self.reward_scales["collision"] != 0.0 and not bool(self.cfg.sim.body_contact_sensor):
             raise ValueError("rewards.scales.collision != 0 needs body contact forces: set sim.body_contact_sensor")
         self.reward_terms = tuple(k for k in R.TERMS if self.reward_scales[k] != 0)
         self.episode_sums = {k: torch.zeros(self.num_envs, device=self.device) for k in self.reward_terms}

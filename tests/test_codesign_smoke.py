@@ -97,3 +97,24 @@ def test_heatmap_small_grid(generalist, tmp_path):
     assert all(c[8] == "done" for c in cells), rows
     assert (tmp_path / "heatmap.png").read_bytes().startswith(b"\x89PNG")
 
+
+def ours_short(cfg, xi, checkpoint, run_dir, env):
+    """docs/extending.md's example of a new co-design method: the generalist fine-tuned on ξ for one iteration."""
+    return api.finetune(OmegaConf.merge(cfg, {"runner": {"max_iterations": 1}}), xi, checkpoint, run_dir, env=env)
+
+
+def test_a_new_codesign_method_is_one_function(generalist, tmp_path, monkeypatch):
+    monkeypatch.setitem(fitness.METHODS, "ours_short", fitness.Method(ours_short, "generalist"))
+    cfg = compose("codesign", ["experiment=smoke", f"checkpoint={generalist}", f"run_dir={tmp_path}",
+                               "task=long_jump", "codesign.method=ours_short", "codesign.n_trials=2",
+                               "codesign.n_init=2", "codesign.evaluate.env.num_envs=4", "codesign.report=false"])
+    run_codesign(cfg, log=lambda s: None)
+    meta, events, _ = read_record(tmp_path / RECORD_NAME)
+    fin = finished_trials(events)
+    assert meta["method"] == "ours_short" and [t["status"] for t in fin] == ["done"] * 2, [t.get("error") for t in fin]
+    for t in fin:  # its policy: one fine-tune iteration in the trial's dir, then the course's evaluation
+        assert t["iterations"] == 1 and Path(t["checkpoint"]).name == "model_0.pt"
+        assert Path(t["checkpoint"]).is_relative_to(Path(t["trial_dir"])) and t["evaluate_s"] > 0
+    with pytest.raises(UserError, match="codesign.method must be one of"):
+        run_codesign(compose("codesign", ["experiment=smoke", f"checkpoint={generalist}", f"run_dir={tmp_path / 'x'}",
+                                          "codesign.method=ours_longer"]), log=lambda s: None)

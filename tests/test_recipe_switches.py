@@ -167,3 +167,29 @@ def test_the_actor_reads_the_groups_runner_obs_groups_names():
     assert sizes[("policy",)] == obs["policy"].shape[-1]
     assert sizes[("policy", "privileged")] == obs["policy"].shape[-1] + obs["privileged"].shape[-1]
 
+
+def base_height(env, st):
+    """(z_base - 0.3)^2: the trunk's height off 0.3 m (docs/extending.md's example of a new reward term)."""
+    return (st.pos[:, 2] - 0.3).square()
+
+
+def test_a_new_reward_term_is_one_function_and_one_weight(monkeypatch):
+    monkeypatch.setitem(R.TERMS, "base_height", base_height)
+    with pytest.raises(ValueError, match=r"no weight for the reward term\(s\) \['base_height'\]"):
+        ParkourEnv(compose(), "cpu")                                          # the function alone: refused
+    with pytest.raises(ValueError, match=r"unknown reward term\(s\) \['base_heigth'\]"):
+        ParkourEnv(compose(rewards={"scales": {"base_height": -1.0, "base_heigth": -1.0}}), "cpu")  # a typo
+    env = ParkourEnv(compose(rewards={"scales": {"base_height": -1.0}}), "cpu")
+    assert env.reward_terms[-1] == "base_height"
+    zero = torch.zeros(N, env.num_actions)
+    env.step(zero)
+    st = read_state(env)
+    total, w = R.compute(env, st)
+    assert torch.allclose(w["base_height"], -1.0 * env.dt * (st.pos[:, 2] - 0.3).square())
+    assert (w["base_height"] < 0).all()
+    assert torch.allclose(total, torch.stack(list(w.values())).sum(0).clamp(min=0.0))   # EP's only_positive
+    env.reset_eval_stats()
+    env.episode_length_buf[:] = env.max_episode_length - 1                   # every episode ends in this step
+    _, _, _, extras = env.step(zero)
+    assert extras["log"]["rew_base_height"].item() < 0                        # logged, and in the evaluation stats
+    assert (env.episode_stats()["rew_base_height"] < 0).all()
