@@ -13,6 +13,7 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
+from codesign.fitness import load_target
 from parkour.fileio import atomic_write_json
 
 
@@ -21,8 +22,6 @@ def _write_json(path: Path, obj: dict) -> None:
 
 
 def main(argv=None) -> int:
-    from codesign.fitness import load_target
-
     argv = sys.argv[1:] if argv is None else argv
     if len(argv) != 1:
         print("usage: python -m codesign.candidate TRIAL_DIR/candidate.yaml", file=sys.stderr)

@@ -18,8 +18,12 @@ import sys
 import time
 from pathlib import Path
 
+import torch
+
+from codesign.run import run_codesign
 from envs.config import compose
 from envs.errors import UserError
+from parkour import api
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -36,8 +40,6 @@ def layout_overrides(path, learner_class: str | None = None) -> list[str] | None
     and, where its learner class is not ``learner_class`` (the demo's), its algorithm; None if the file is not a
     usable checkpoint."""
     try:
-        import torch
-
         ck = torch.load(path, map_location="cpu", weights_only=False)
         actor, critic = _hidden_dims(ck["actor_state_dict"]), _hidden_dims(ck["critic_state_dict"])
         info = ck.get("infos") or {}
@@ -78,8 +80,6 @@ def main(argv: list[str] | None = None) -> int:
             ckpt, extra = shipped
             print(f"[demo] 1/3 the generalist: the shipped checkpoint {ckpt}")
         else:
-            from parkour import api
-
             print(f"[demo] 1/3 short smoke pretrain of the generalist -> {root / 'pretrain'}", flush=True)
             t0 = time.perf_counter()
             pcfg = api.load_config("pretrain", list(demo.pretrain_overrides) + [f"seed={base.seed}"])
@@ -92,7 +92,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[demo] 2/3 co-design: {cfg.codesign.n_trials} trials on task={cfg.task.name} "
               f"({cfg.codesign.n_init} Sobol, then qLogNEI), {cfg.runner.max_iterations} fine-tune iterations "
               f"x {cfg.env.num_envs} robots each", flush=True)
-        from codesign.run import run_codesign
 
         run_dir = run_codesign(cfg, overrides=cd_overrides)  # resumable: python -m codesign.run run_dir=...
     except UserError as e:

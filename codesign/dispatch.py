@@ -34,6 +34,13 @@ import traceback
 from pathlib import Path
 from typing import Callable
 
+import submitit
+import torch
+from omegaconf import OmegaConf
+from submitit.core.utils import UncompletedJobError
+import subprocess
+
+from codesign.loop import _call_fitness
 from envs.errors import TrialError, UserError
 
 
@@ -49,8 +56,6 @@ SLURM_KEYS = {"partition": "partition", "time_min": "time", "gpus_per_job": "gpu
 def run_job(fitness: Callable, xi, trial_dir: str) -> dict:
     """What a submitit job executes: the fitness on one ξ.  An exception is returned, not raised, so its message
     and timings survive the pickle (submitit would keep only the traceback text)."""
-    from codesign.loop import _call_fitness
-
     info = {"dispatch_host": socket.gethostname(), "dispatch_pid": os.getpid(),
             "cuda_visible_devices": os.environ.get("CUDA_VISIBLE_DEVICES"),
             "slurm_job_id": os.environ.get("SLURM_JOB_ID"), "job_start": time.time()}
@@ -131,8 +136,6 @@ class SubmititDispatch:
         self._cancelled: set[str] = set()
 
     def executor(self, folder: Path, gpu: int | None = None):
-        import submitit
-
         if self.mode == "slurm":
             ex = submitit.SlurmExecutor(folder=str(folder))
             params = {"time": max(1, int(round(self.timeout_min))), **slurm_parameters(self.slurm)}
@@ -156,8 +159,6 @@ class SubmititDispatch:
                 self.pool.release(gpu)
 
     def _run(self, xi, trial_dir: Path, gpu: int | None) -> dict:
-        from submitit.core.utils import UncompletedJobError
-
         t0 = time.perf_counter()
         if self._stopping.is_set():  # interrupted while this candidate waited for a GPU: submit nothing
             raise DispatchCancelled("not submitted: the co-design run is stopping")
@@ -242,8 +243,6 @@ def cancel_stale_attempts(trial_dir: Path) -> list[str]:
             continue
         job_id = str(info.get("job_id"))
         if info.get("mode") == "slurm":
-            import subprocess
-
             try:
                 subprocess.call(["scancel", job_id], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
                 cancelled.append(job_id)
@@ -257,8 +256,6 @@ def cancel_stale_attempts(trial_dir: Path) -> list[str]:
 
 def _cuda_count() -> int:
     try:
-        import torch
-
         return torch.cuda.device_count() if torch.cuda.is_available() else 0
     except Exception:  # noqa: BLE001
         return 0
@@ -284,7 +281,6 @@ def build_dispatch(cfg, inner: Callable) -> SubmititDispatch | None:
         raise UserError(f"codesign.dispatch must be one of {list(MODES)}, got {mode!r}")
     if mode == "local":
         return None
-    from omegaconf import OmegaConf
 
     d = OmegaConf.to_container(cd.dispatcher, resolve=True)
     gpj = int(d["gpus_per_job"] if mode != "slurm" else d["slurm"]["gpus_per_job"])

@@ -22,6 +22,7 @@ from codesign.config import check_values, cli_main
 from codesign.fitness import ParkourFitness, check_candidate_configs, resolve_checkpoint
 from codesign.grid import cell_xi, grid_values
 from codesign.loop import CodesignLoop, LoopSettings
+from codesign.offline.policy import METHOD_OF, read_offline
 from codesign.paths import checkpoint_path
 from codesign.record import TrialRecord, finished_trials, load_run
 from codesign.run import task_name
@@ -62,7 +63,7 @@ def heatmap_matrix(meta: dict, events: list[dict]) -> tuple[np.ndarray, np.ndarr
 def draw(ax, front, hind, m, title: str, vmin=None, vmax=None, marks=None):
     """One heatmap panel: cell values written in, failed / missing cells grey with ×; ``marks``: ξ cells to outline
     (an offline baseline's training morphologies). Returns the image for a colorbar."""
-    import matplotlib
+    import matplotlib  # about 0.7 s to import: only the plots need it
     from matplotlib.patches import Rectangle
 
     n = len(front)
@@ -96,7 +97,7 @@ def draw(ax, front, hind, m, title: str, vmin=None, vmax=None, marks=None):
 
 
 def write_outputs(out_dir: Path, title: str | None = None) -> tuple[Path, Path]:
-    import matplotlib
+    import matplotlib  # about 0.7 s to import: only the plots need it
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -133,8 +134,6 @@ def write_outputs(out_dir: Path, title: str | None = None) -> tuple[Path, Path]:
 
 def _evaluate_method(checkpoint) -> str:
     """online_pcodp for a PPO generalist; offline_pcodp / eat for a model of python -m codesign.offline (Fig. 6(b, c))."""
-    from codesign.offline.policy import METHOD_OF, read_offline
-
     path = checkpoint_path(checkpoint) if checkpoint else None
     try:
         ck = read_offline(path) if path is not None and path.is_file() else None

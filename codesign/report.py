@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 from omegaconf import OmegaConf
 
+from codesign.bo import posterior_mean
 from codesign.record import finished_trials, load_run, pending_trials
 from codesign.space import SearchSpace
 from envs.config import compose
@@ -115,7 +116,7 @@ def _hms(s) -> str:
 
 
 def plot_best_so_far(summary: dict, path: Path) -> None:
-    import matplotlib
+    import matplotlib  # about 0.7 s to import: only the plots need it
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -150,7 +151,7 @@ def plot_best_so_far(summary: dict, path: Path) -> None:
 
 
 def plot_xi_pairs(summary: dict, path: Path, bo_cfg: dict) -> None:
-    import matplotlib
+    import matplotlib  # about 0.7 s to import: only the plots need it
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -171,8 +172,6 @@ def plot_xi_pairs(summary: dict, path: Path, bo_cfg: dict) -> None:
     for ax, (i, j) in zip(axes.ravel(), pairs):
         if len(y) >= 3 and best is not None:  # GP mean on the (i, j) slice through the best ξ
             try:
-                from codesign.bo import posterior_mean
-
                 gi, gj = np.meshgrid(grid, grid)
                 u = np.tile(space.to_unit(best), (gi.size, 1))
                 u[:, i], u[:, j] = gi.ravel(), gj.ravel()
@@ -258,8 +257,6 @@ def _gp_best(summary: dict, bo_cfg: dict) -> dict | None:
     if len(done) < 3:
         return None
     try:
-        from codesign.bo import posterior_mean
-
         meta = summary["meta"]
         space = SearchSpace(*meta["bounds"], names=tuple(meta["xi_names"]))
         u = np.array([space.to_unit(t["xi"]) for t in done])
@@ -298,7 +295,7 @@ def write_video(run_dir: Path, overrides=(), log=print) -> dict:
     """best_vs_nominal.mp4 / .gif / _strip.png in run_dir: the best candidate with its policy (left) and the nominal
     robot with the run's generalist (right), each alone on the same tile of the task's first column (parkour.play,
     conf/play.yaml; ``overrides`` of it, e.g. play.level=6), and a link to them in report.md."""
-    from parkour import play as P
+    from parkour import play as P  # MuJoCo's renderer and the video writers: only --video needs them
 
     meta, events = load_run(Path(run_dir))
     best = summarize(meta, events)["best"]

@@ -26,9 +26,11 @@ from codesign.dispatch import build_dispatch
 from codesign.fitness import ParkourFitness, check_candidate_configs, fitness_meta, method_of, resolve_checkpoint
 from codesign.loop import CodesignLoop, LoopSettings
 from codesign.record import TrialRecord
+from codesign.report import write_report
 from codesign.space import SearchSpace
 from envs.config import compose
 from envs.errors import UserError
+from envs.warp_runtime import resolve_cache_dir
 
 OVERRIDES_NAME = "overrides.json"
 
@@ -97,7 +99,6 @@ def run_codesign(cfg: DictConfig, fitness: Callable | None = None, log: Callable
     dispatched = str(cd.dispatch) != "local"
     if dispatched and cfg.get("warp") is not None and cfg.warp.get("cache_dir"):
         # every job compiles into (or loads from) the kernel cache this process names, wherever it starts
-        from envs.warp_runtime import resolve_cache_dir
 
         cfg.warp.cache_dir = str(resolve_cache_dir(cfg.warp.cache_dir))
     if fitness is None:  # dispatched: each job is a fresh process running one candidate in-process
@@ -120,8 +121,6 @@ def run_codesign(cfg: DictConfig, fitness: Callable | None = None, log: Callable
         bo_cfg = OmegaConf.to_container(cd.bo, resolve=True)
         CodesignLoop(record, space, fitness, settings, bo_cfg, log=log).run()
     if cd.report:
-        from codesign.report import write_report
-
         report = write_report(run_dir, bo_cfg=bo_cfg)
         log(f"[codesign] report: {report}")
     return run_dir

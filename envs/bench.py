@@ -18,12 +18,16 @@ from contextlib import contextmanager
 
 import torch
 
+from envs import sim as sim_module, warp_runtime
+from envs.config import compose
+from envs.parkour_env import ParkourEnv
+from envs.sim_build import per_world_shapes
+import newton
+
 
 
 def load_config(device: str, n: int, homogeneous: bool, extra=()):
     """The pretraining config (env, task, sim, morphology, dr groups) with bench overrides."""
-    from envs.config import compose
-
     overrides = [f"device={device}", f"env.num_envs={n}", *extra]
     if homogeneous:
         overrides.append("morphology.xi=[1.0,1.0,1.0,1.0]")
@@ -72,11 +76,6 @@ def contacts_off(parts):
     """Diagnostic, not a physics mode: models built inside the block have the collision shapes of ``parts`` (of
     PARTS) colliding with nothing, so a bench row attributes the contact cost to the parts (the robots' dynamics
     change, and the collision-penalty sensor reads zero for those parts)."""
-    import newton
-
-    from envs import sim as sim_module
-    from envs.sim_build import per_world_shapes
-
     bad = sorted(set(parts) - set(PARTS))
     if bad:
         raise SystemExit(f"--contacts-off: unknown part(s) {bad}; known: {list(PARTS)}")
@@ -157,9 +156,6 @@ def add_common_args(ap: argparse.ArgumentParser) -> None:
 
 def run(args, extra_columns=None) -> list[dict]:
     """One row per (N, morphology mode); extra_columns(env, cfg) -> dict adds columns (PPO timings)."""
-    from envs import warp_runtime
-    from envs.parkour_env import ParkourEnv
-
     steps = args.steps or (200 if args.device.startswith("cuda") else 20)
     modes = [True] if args.homogeneous else ([False, True] if args.homogeneous_too else [False])
     rows = []

@@ -94,9 +94,7 @@ def compose(name: str | None, overrides=(), *, run_dir: bool = False) -> DictCon
 def device_error(device: str, here: bool = True) -> str | None:
     """Why ``device`` cannot run here (a one-line message), or None: cpu, or a CUDA device this machine has.
     ``here=False`` (a job that runs on another machine): only its spelling is checked."""
-    import re
-
-    import torch
+    import torch  # about 1 s to import: composing a config does not need it
 
     if device == "cpu":
         return None

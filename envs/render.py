@@ -16,7 +16,7 @@ from dataclasses import dataclass  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from envs.errors import UserError
+from envs.errors import UserError  # noqa: E402
 
 BOX, SPHERE, CAPSULE = 7, 3, 4          # newton.GeoType values of the shapes the robot and the terrain use
 PALETTE = np.array([[0.85, 0.33, 0.10], [0.00, 0.45, 0.74], [0.47, 0.67, 0.19], [0.49, 0.18, 0.56],
@@ -79,7 +79,7 @@ def _no_renderer(e: Exception) -> UserError:
 def check_available() -> None:
     """Raise UserError unless an offscreen picture can be made here."""
     try:
-        import mujoco
+        import mujoco  # here: its import reads MUJOCO_GL and loads that GL backend, which can fail
 
         m = mujoco.MjModel.from_xml_string("<mujoco/>")
         r = mujoco.Renderer(m, 8, 8)
@@ -95,7 +95,8 @@ class SimRenderer:
     def __init__(self, sim, worlds, width: int, height: int, spacing: float, floor: float, distance: float,
                  azimuth: float, elevation: float, colour_offset: int = 0):
         try:
-            import mujoco
+            import mujoco  # here, as in check_available: a GL backend that fails is a UserError
+
             self._mj = mujoco
             self.model = mujoco.MjModel.from_xml_string(_xml(floor))
             self.data = mujoco.MjData(self.model)

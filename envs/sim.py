@@ -25,6 +25,7 @@ from omegaconf import DictConfig, OmegaConf
 
 import newton
 from newton.sensors import SensorContact
+from mujoco_warp import OverflowType
 
 from envs import morphology as morph
 from envs import warp_runtime
@@ -39,8 +40,6 @@ warnings.filterwarnings("ignore", message="MuJoCo dependency version mismatch", 
 
 
 def _limit_bits() -> int:
-    from mujoco_warp import OverflowType
-
     return int(OverflowType.ITERATIONS) | int(OverflowType.LS_ITERATIONS)
 
 

@@ -22,6 +22,7 @@ import numpy as np
 import warp as wp
 
 import newton
+import torch
 
 from envs import morphology as morph
 
@@ -252,8 +253,6 @@ MORPH_FLAGS = (newton.ModelFlags.JOINT_PROPERTIES | newton.ModelFlags.BODY_INERT
 def write_morphology(model: newton.Model, lay: Layout, xi: np.ndarray, worlds: np.ndarray) -> None:
     """Write the legs of ``xi`` (k, 4) into worlds ``worlds`` (k,) of the finalized model (device scatter).
     The caller notifies the solver (MORPH_FLAGS)."""
-    import torch
-
     v = leg_inertials(xi)
     worlds = np.asarray(worlds, dtype=np.int64)
     dev = wp.device_to_torch(model.device)
@@ -305,8 +304,6 @@ def write_box_shapes(model: newton.Model, shapes, xform, half) -> None:
     """Pose (k, 7: position, quaternion xyzw) and half extents (k, 3) of the box shapes ``shapes`` (k,) of the
     finalized model, with the collision bounds that follow from them (device scatter; numpy or torch in).
     The caller notifies the solver (SHAPE_PROPERTIES)."""
-    import torch
-
     dev = wp.device_to_torch(model.device)
     idx = torch.as_tensor(shapes, device=dev).reshape(-1)
     xform = torch.as_tensor(xform, dtype=torch.float32, device=dev).reshape(-1, 7)

@@ -29,6 +29,9 @@ from pathlib import Path
 
 import warp as wp
 
+from envs.config import CONF_DIR
+from omegaconf import OmegaConf
+
 REPO = Path(__file__).resolve().parents[1]
 # "Module <name> <hash> load on device 'cpu' took 123.45 ms  (compiled)"
 _LOAD = re.compile(r"^\s*Module (\S+).* load on device '([^']*)'.* took ([0-9.]+) ms\s+\((compiled|cached)\)")
@@ -138,10 +141,6 @@ def ensure_configured() -> None:
     """configure() with conf/job_defaults.yaml's values, unless this process configured Warp already (a simulator
     built outside a job: tests, envs.stand)."""
     if _log is None:
-        from omegaconf import OmegaConf
-
-        from envs.config import CONF_DIR
-
         configure_from(OmegaConf.load(CONF_DIR / "job_defaults.yaml"))
 
 

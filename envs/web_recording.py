@@ -25,6 +25,8 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+import warp as wp
+from newton.viewer import ViewerViser
 
 from envs import render
 from envs.errors import UserError
@@ -68,9 +70,6 @@ class WebRecorder:
 
     def close(self) -> dict:
         """Write the client and the recording; returns their paths."""
-        import warp as wp
-        from newton.viewer import ViewerViser
-
         m, lay = self.sim.model, self.sim.layout
         shown = copy.copy(m)  # the simulated model's arrays, with display colours of its own
         shown.shape_color = wp.array(shape_colours(self.sim), dtype=wp.vec3, device=m.device)

@@ -14,6 +14,7 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig, OmegaConf, open_dict
 
+from envs import terrain as T
 from envs.config import compose
 from envs.errors import UserError
 from parkour import distributed, jobs
@@ -21,6 +22,7 @@ from parkour.checkpoints import precheck_algo, read_checkpoint
 from parkour.course import course_config
 from parkour.job_config import configure_torch, seed_everything, validate_morphology, with_xi
 from parkour.runner import inference_policy
+from parkour.temporal_dr import TemporalDR
 
 __all__ = ["UserError", "evaluate", "finetune", "load_config", "pretrain"]
 
@@ -41,8 +43,7 @@ def _job_cfg(cfg: DictConfig, job: str) -> DictConfig:
 
 def _callbacks(cfg: DictConfig) -> list:
     if cfg.morphology.xi is None and str(cfg.dr.mode) == "temporal":
-        from envs.parkour_env import temporal_xi
-        from parkour.temporal_dr import TemporalDR
+        from envs.parkour_env import temporal_xi  # Newton (about 1.5 s): only a Temporal-DR run needs it here
 
         return [TemporalDR(temporal_xi(cfg.dr))]
     return []
@@ -87,8 +88,6 @@ def per_type(stats: dict, env) -> dict:
     one it stopped at (fell there, or timed out in front of it) a failure, so a time-out counts against the
     policy. Outcomes: fell, parked (timed out standing in front of an obstacle, env.parked), timed_out (the rest
     that ended before the last waypoint); reward terms per second (rew_<term>)."""
-    from envs import terrain as T
-
     lv, col = stats["level"].round().long(), stats["col"].round().long()
     kind = env.tile_type[lv, col].cpu()
     k_obs = int(env.tile_value.shape[-1])

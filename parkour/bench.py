@@ -20,6 +20,7 @@ from collections import defaultdict
 from contextlib import nullcontext
 
 import torch
+from torch.profiler import ProfilerActivity, profile
 
 from envs.bench import PhaseTimer, _sync, add_common_args, run, timed_physics
 from parkour.job_config import configure_torch
@@ -95,8 +96,6 @@ _WARP_KERNEL = re.compile(r"_[0-9a-f]{8}_cuda_kernel_forward$")
 def profile_kernels(fn, device: torch.device, top: int) -> str:
     """Run fn() once under torch.profiler; the ``top`` device kernels by total time, as a markdown table. CUPTI
     records every kernel on the device, so Warp's (also inside its CUDA graphs) are listed next to torch's."""
-    from torch.profiler import ProfilerActivity, profile
-
     if device.type != "cuda":
         return "(--profile lists GPU kernels: it needs a CUDA device)"
     torch.cuda.synchronize(device)

@@ -32,8 +32,10 @@ from typing import Mapping
 
 import numpy as np
 from omegaconf import DictConfig, OmegaConf, open_dict
+import torch
 
 from envs.errors import UserError
+from envs.morphology import sample_xi
 
 
 @dataclass(frozen=True)
@@ -94,8 +96,6 @@ def rank_device(requested: str, info: RankInfo, cuda_available: bool | None = No
             f"multi-GPU training (WORLD_SIZE={info.world_size}) runs rank {info.rank} on {want}, but device={req}: "
             f"pass device=cuda (each rank then takes cuda:LOCAL_RANK)")
     if cuda_available is None or cuda_count is None:
-        import torch
-
         cuda_available = torch.cuda.is_available() if cuda_available is None else cuda_available
         cuda_count = (torch.cuda.device_count() if cuda_available else 0) if cuda_count is None else cuda_count
     if not cuda_available:
@@ -114,8 +114,6 @@ def rank_seed(seed: int, info: RankInfo) -> int:
 
 def spatial_design(seed: int, total: int, bounds) -> np.ndarray:
     """The single-process Spatial-DR draw of ``total`` robots: the same call as ParkourEnv.initial_xi."""
-    from envs.morphology import sample_xi
-
     return sample_xi(np.random.default_rng(int(seed)), total, bounds)
 
 

@@ -12,6 +12,8 @@ import json
 import os
 from pathlib import Path
 
+import torch
+
 
 def _tmp_path(path) -> Path:
     p = Path(path)
@@ -45,8 +47,6 @@ def atomic_write_json(path, obj, *, fsync: bool = False, **json_kwargs) -> None:
 
 def atomic_torch_save(obj, path) -> None:
     """``torch.save(obj, path)``, atomically (a kill mid-save leaves no truncated checkpoint)."""
-    import torch
-
     tmp = _tmp_path(path)
     torch.save(obj, tmp)
     os.replace(tmp, path)

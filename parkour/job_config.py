@@ -16,6 +16,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from envs.config import compose, device_error
 from envs.errors import UserError, one_line
+from envs.morphology import validate_bounds, validate_xi
+from parkour.config_rules import check_config
 from parkour.distributed import rank_info
 
 REPO = Path(__file__).resolve().parents[1]
@@ -58,8 +60,6 @@ def resume_overrides(run_dir: Path, overrides: list[str]) -> list[str]:
 # ------------------------------------------------------------------------------------------------------ validation
 def validate_morphology(cfg: DictConfig, required: bool) -> np.ndarray | None:
     """cfg.morphology.xi as a checked (4,) array (None if unset and not required)."""
-    from envs.morphology import validate_xi
-
     xi = cfg.morphology.xi
     if xi is None:
         if required:
@@ -82,8 +82,6 @@ def check_values(cfg, prefix: str = "") -> None:
     """The type and range of every numeric key of ``cfg`` (parkour.config_rules: one rule per key, the key's name in
     the message), and the cross-key rules. ``prefix``: where ``cfg`` sits when it is a node of its own
     (conf/experiments/<name>.yaml composes as "experiments.<name>")."""
-    from parkour.config_rules import check_config
-
     try:
         plain = OmegaConf.to_container(cfg, resolve=True) if OmegaConf.is_config(cfg) else cfg
     except Exception as e:  # an interpolation that does not resolve: OmegaConf names the key
@@ -97,8 +95,6 @@ def validate_job_config(cfg: DictConfig, check_device: bool = True) -> None:
     the run dir was made. This (and parkour.api's entry points, through validate_morphology) is where ξ is checked:
     the env and the simulator take it as given. ``check_device=False``: the job runs elsewhere (a cluster node),
     only its spelling is checked."""
-    from envs.morphology import validate_bounds
-
     def value(key: str):
         try:
             return OmegaConf.select(cfg, key, throw_on_missing=True)

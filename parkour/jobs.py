@@ -22,6 +22,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from envs import warp_runtime
 from envs.errors import UserError, one_line
 from parkour.checkpoints import (adopt_checkpoint_layout, check_compatible, list_checkpoints, precheck_algo,
                                  read_checkpoint)
@@ -34,8 +35,7 @@ from parkour.runner import build_runner, export_policy
 
 # -------------------------------------------------------------------------------------------------------- run dir
 def build_env(cfg: DictConfig):
-    from envs import warp_runtime
-    from envs.parkour_env import ParkourEnv
+    from envs.parkour_env import ParkourEnv  # Newton (about 1.5 s to import): only the jobs that build an env need it
 
     warp_runtime.configure_from(cfg)  # kernel cache and Warp's output, before the first simulator of the process
     with warp_runtime.first_build_lock():  # processes starting together on a cold cache compile once

@@ -30,7 +30,11 @@ from pathlib import Path
 import numpy as np
 import torch
 from omegaconf import OmegaConf
+import imageio_ffmpeg
+from PIL import Image, ImageDraw
 
+from envs import terrain as T
+from envs.morphology import validate_xi_batch
 from parkour import jobs
 from parkour.checkpoints import precheck_algo, read_checkpoint
 from parkour.course import course_config
@@ -46,8 +50,6 @@ USAGE = """usage: python -m parkour.play checkpoint=PATH [key=value ...]   (over
 
 def robots(cfg) -> np.ndarray:
     """(k, 4) the ξ of the robots to play, checked against the morphology bounds."""
-    from envs.morphology import validate_xi_batch
-
     xi = cfg.play.xi if cfg.play.xi is not None else cfg.morphology.xi
     if xi is None:
         xi = [1.0, 1.0, 1.0, 1.0]
@@ -58,8 +60,6 @@ def robots(cfg) -> np.ndarray:
 def tile(cfg, kind: str | None, level: int) -> tuple[int, int, str]:
     """(level, column, tile type) of the tile to play on, from the config (checked before the env is built);
     ``kind`` None: the task's first column."""
-    from envs import terrain as T
-
     R = int(cfg.env.terrain.num_rows)
     if not 0 <= level < R:
         raise UserError(f"play.level={level}: the terrain has levels 0..{R - 1}")
@@ -75,7 +75,6 @@ def caption(img: np.ndarray, text) -> np.ndarray:
     """img with ``text`` (play.label) written at its bottom left; img itself where there is none."""
     if not text:
         return img
-    from PIL import Image, ImageDraw
 
     im = Image.fromarray(img)
     ImageDraw.Draw(im).text((8, im.height - 18), str(text), fill=(0, 0, 0))
@@ -83,8 +82,6 @@ def caption(img: np.ndarray, text) -> np.ndarray:
 
 
 def write_video(frames: list[np.ndarray], fps: int, path: Path) -> None:
-    import imageio_ffmpeg
-
     h, w = frames[0].shape[:2]
     out = imageio_ffmpeg.write_frames(str(path), (w, h), fps=fps, codec="libx264", pix_fmt_out="yuv420p",
                                       macro_block_size=2, ffmpeg_log_level="error")
@@ -95,8 +92,6 @@ def write_video(frames: list[np.ndarray], fps: int, path: Path) -> None:
 
 
 def write_gif(frames: list[np.ndarray], fps: int, width: int, path: Path) -> None:
-    from PIL import Image
-
     h, w = frames[0].shape[:2]
     size = (width, max(1, round(h * width / w)))
     imgs = [Image.fromarray(f).resize(size, Image.LANCZOS) for f in frames[::2]]
@@ -104,8 +99,6 @@ def write_gif(frames: list[np.ndarray], fps: int, width: int, path: Path) -> Non
 
 
 def write_strip(frames: list[np.ndarray], times: list[float], columns: int, path: Path) -> None:
-    from PIL import Image, ImageDraw
-
     h, w = frames[0].shape[:2]
     rows = -(-len(frames) // columns)
     sheet = Image.new("RGB", (w * min(columns, len(frames)), h * rows), "white")

@@ -13,6 +13,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from parkour.fileio import atomic_open
 
@@ -75,8 +76,6 @@ def training_seconds(run_dir: Path) -> float:
 
 
 def _accumulator(run_dir: Path):
-    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
-
     ea = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})  # 0 = keep every point
     ea.Reload()
     return ea
@@ -161,7 +160,7 @@ def break_at_gaps(its, *series) -> tuple[np.ndarray, ...]:
 
 
 def plot(labels, curves, out: Path, smooth: int, ylabel: str, title: str | None) -> None:
-    import matplotlib
+    import matplotlib  # about 0.7 s to import: only the plots need it
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -13,18 +13,21 @@ import math
 from pathlib import Path
 
 import numpy as np
+from omegaconf import OmegaConf
 
+from codesign.offline.policy import is_offline
+from envs.config import compose
 from envs.errors import UserError
+from envs.morphology import sample_xi as draw
+from parkour import api, jobs
+from parkour.checkpoints import read_checkpoint
+from parkour.course import course_config
 from parkour.fileio import atomic_write_json
+from parkour.job_config import check_values, with_xi
 
 
 def load_settings(name: str) -> dict:
     """conf/experiments/<name>.yaml (envs.config.compose) as a plain dict."""
-    from omegaconf import OmegaConf
-
-    from envs.config import compose
-    from parkour.job_config import check_values
-
     settings = OmegaConf.to_container(compose(f"experiments/{name}"), resolve=True)
     try:
         check_values(settings, prefix=f"experiments.{name}")
@@ -43,9 +46,6 @@ def parse_overrides(items: list[str]) -> list[str]:
 def checkpoint_algo(path: str) -> str | None:
     """The algorithm a checkpoint was trained with (its embedded job metadata), or None (also for the offline
     baselines' models, which no PPO config describes)."""
-    from codesign.offline.policy import is_offline
-    from parkour.checkpoints import read_checkpoint
-
     if is_offline(path):
         return None
     return (read_checkpoint(path).get("infos") or {}).get("algo")
@@ -54,8 +54,6 @@ def checkpoint_algo(path: str) -> str | None:
 def config_for(job: str, overrides: list[str], checkpoint: str | None = None):
     """conf/<job>.yaml + overrides; algo=<the checkpoint's> is added unless an algo override is given, so that a
     D-Reg policy and a Normal-PPO policy can be evaluated side by side (the env does not depend on algo)."""
-    from parkour import api
-
     ov = list(overrides)
     if checkpoint is not None and not any(o.split("=", 1)[0].lstrip("+~") == "algo" for o in ov):
         algo = checkpoint_algo(checkpoint)
@@ -67,10 +65,6 @@ def config_for(job: str, overrides: list[str], checkpoint: str | None = None):
 def build_env(cfg, xi):
     """An evaluation env for cfg (the task's fitness course where evaluate.course, as parkour.api.evaluate builds
     its own) with every robot of morphology xi (later evaluations set their own ξ in place)."""
-    from parkour import jobs
-    from parkour.job_config import with_xi
-    from parkour.course import course_config
-
     return jobs.build_env(course_config(with_xi(cfg, xi)))
 
 
@@ -86,8 +80,6 @@ class EnvSnapshot:
 
 def sample_xi(n: int, bounds, seed: int) -> np.ndarray:
     """n morphologies ξ ~ U(bounds)^4 from their own seeded generator (the same for every policy)."""
-    from envs.morphology import sample_xi as draw
-
     return draw(np.random.default_rng(int(seed)), n, bounds)
 
 

@@ -25,6 +25,7 @@ import numpy as np
 from codesign.experiments import common as C
 from codesign.experiments import stats as S
 from envs.errors import UserError
+from parkour import api
 from parkour.runlog import write_csv
 
 
@@ -89,8 +90,6 @@ def markdown_table(labels: list[str], summary: dict, meta: dict) -> str:
 
 def run(checkpoints: list[tuple[str, str]], num_morphologies: int, overrides: list[str], out_dir: Path,
         xi_seed: int, settings: dict, log=print) -> dict:
-    from parkour import api
-
     out_dir = Path(out_dir)
     job = settings["job"]
     ov = list(settings["overrides"] or []) + list(overrides)

@@ -15,13 +15,14 @@ from pathlib import Path
 import numpy as np
 
 from codesign.experiments import common as C
+from codesign.heatmap import draw, heatmap_matrix
+from codesign.offline.policy import read_offline
+from codesign.record import load_run
 from parkour.runlog import write_csv
 
 
 def _trained_cells(meta: dict) -> list[tuple[float, float]]:
     """The (front, hind) cells an offline model was trained on; none for the PPO policies."""
-    from codesign.offline.policy import read_offline
-
     try:
         ck = read_offline(meta["checkpoint"]) if meta.get("checkpoint") else None
     except ValueError:
@@ -54,13 +55,11 @@ def main(argv: list[str] | None = None) -> int:
     if len(labels) != len(a.dirs):
         print("fig6: error: give one --labels entry per heatmap dir", file=sys.stderr)
         return 2
-    import matplotlib
+    import matplotlib  # about 0.7 s to import: only the plots need it
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from codesign.heatmap import draw, heatmap_matrix
-    from codesign.record import load_run
 
     panels = []
     for d in a.dirs:

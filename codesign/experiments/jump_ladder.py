@@ -25,7 +25,10 @@ import numpy as np
 
 from codesign.experiments import common as C
 from codesign.experiments import stats as S
+from codesign.offline import policy as policies
+from envs import terrain as T
 from envs.errors import UserError
+from envs.morphology import validate_xi_batch
 from parkour.runlog import write_csv
 
 SUMMARY_KEYS = ("mean_return", "stderr", "goals_reached", "goal_fraction", "fall_rate", "mean_episode_length",
@@ -35,8 +38,6 @@ SUMMARY_KEYS = ("mean_return", "stderr", "goals_reached", "goal_fraction", "fall
 def episode_ladder(env, kind: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(values (E, K), cleared (E,), fell (E,), parked (E,)) of every robot's first finished episode since the
     last reset_eval_stats(): the obstacle values of its tile (0 where the tile is of another type than ``kind``)."""
-    from envs import terrain as T
-
     st = env.episode_stats(reduce="first")
     lv = st["level"].round().long()
     col = env.terrain_cols
@@ -49,9 +50,6 @@ def episode_ladder(env, kind: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
 
 def evaluate_task(checkpoint: str, xis: np.ndarray, task: str, kind: str, overrides: list[str], attempts: int,
                   settings: dict, log=print) -> list[dict]:
-    from envs.morphology import validate_xi_batch
-    from codesign.offline import policy as policies
-
     job = settings["job"]
     ov = list(settings["overrides"] or []) + list(overrides) + [f"task={task}", f"env.num_envs={attempts}"]
     cfg = C.config_for(job, ov, checkpoint)

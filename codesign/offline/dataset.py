@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import torch
 
+from parkour.fileio import atomic_torch_save
+
 XI_DIM = 4
 # key -> (dtype, ndim); all [T, N, ...] except xi [N, XI_DIM].
 SHARD_SPEC = {
@@ -50,8 +52,6 @@ def validate_shard(shard, where: str = "shard") -> None:
 
 def save_shard(shard: dict, path) -> None:
     """Atomic (a temporary file, then a rename): a run killed mid-write leaves no half shard that resume would skip."""
-    from parkour.fileio import atomic_torch_save
-
     validate_shard(shard, str(path))
     atomic_torch_save({k: v.detach().cpu() for k, v in shard.items()}, path)
 

@@ -14,8 +14,12 @@ from pathlib import Path
 
 import torch
 from omegaconf import DictConfig, OmegaConf
+from torch.utils.tensorboard import SummaryWriter
 
+from codesign.offline.dataset import OfflineDataset, load_shard, merge_shards
+from codesign.offline.dt import DTConfig, DTTrainer, DecisionTransformer
 from codesign.offline.policy import KINDS
+from codesign.offline.td3bc import TD3BC, TD3BCConfig
 from envs.errors import UserError
 from parkour.fileio import atomic_torch_save
 
@@ -23,9 +27,6 @@ from parkour.fileio import atomic_torch_save
 def learner_config(cfg: DictConfig):
     """The learner's dataclass config from offline.<td3bc|dt>; a typo in a key is a UserError, raised before
     the (long) data collection rather than after it."""
-    from codesign.offline.dt import DTConfig
-    from codesign.offline.td3bc import TD3BCConfig
-
     kind = KINDS[str(cfg.offline.method)]
     values = OmegaConf.to_container(cfg.offline[kind], resolve=True) or {}
     try:
@@ -39,11 +40,8 @@ def _learner(kind: str, ds, cfg: DictConfig, device):
     mean, std = ds.state_stats()
     lc = learner_config(cfg)
     if kind == "td3bc":
-        from codesign.offline.td3bc import TD3BC
-
         agent = TD3BC(ds.state_dim, ds.action_dim, lc, mean, std, device)
         return agent, agent.update, lambda g: ds.transitions(lc.batch_size, g), lc
-    from codesign.offline.dt import DecisionTransformer, DTTrainer
 
     trainer = DTTrainer(DecisionTransformer(ds.state_dim, ds.action_dim, lc, mean, std), lc, device)
     return trainer, trainer.update, lambda g: ds.segments(lc.batch_size, lc.context, g), lc
@@ -56,8 +54,6 @@ def _policy_state(kind: str, holder) -> dict:
 
 
 def learn(cfg: DictConfig, out_dir: Path, shard_paths: list[Path], log=print) -> Path:
-    from codesign.offline.dataset import OfflineDataset, load_shard, merge_shards
-
     oc = cfg.offline
     kind = KINDS[str(oc.method)]
     model_path, state_path = out_dir / "model.pt", out_dir / "learner.pt"
@@ -83,7 +79,6 @@ def learn(cfg: DictConfig, out_dir: Path, shard_paths: list[Path], log=print) ->
     def save():
         atomic_torch_save({"learner": holder.state_dict(), "rng": gen.get_state(), "step": step}, state_path)
 
-    from torch.utils.tensorboard import SummaryWriter
 
     writer = SummaryWriter(str(out_dir / "tensorboard"), purge_step=step)
     sums: dict[str, torch.Tensor] = {}

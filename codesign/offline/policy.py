@@ -14,7 +14,11 @@ from pathlib import Path
 
 import torch
 
+from codesign.offline.dt import DTConfig, DTPolicy, DecisionTransformer
+from codesign.offline.td3bc import Actor, TD3BCConfig
 from envs.errors import UserError
+from parkour import api
+from parkour.checkpoints import read_checkpoint
 
 KINDS = {"offline_pcodp": "td3bc", "eat": "dt"}  # codesign.method -> offline_kind
 METHOD_OF = {kind: method for method, kind in KINDS.items()}
@@ -54,8 +58,6 @@ def is_offline(path) -> bool:
 def check_method_checkpoint(path: Path, method: str, kind: str) -> str:
     """``path`` (an existing file) checked as the checkpoint codesign.method=``method`` takes, of ``kind``: an rsl-rl
     generalist ("generalist": readable, finite) or an offline model of that offline_kind; its absolute path."""
-    from parkour.checkpoints import read_checkpoint
-
     offline = read_offline(path)
     if kind != "generalist":
         if offline is None or offline["offline_kind"] != kind:
@@ -74,14 +76,10 @@ def policy_network(ckpt: dict, device: str = "cpu") -> torch.nn.Module:
     """The checkpoint's network (raw state -> action for TD3-BC; the transformer for DT), in eval mode."""
     S, A = int(ckpt["state_dim"]), int(ckpt["action_dim"])
     if ckpt["offline_kind"] == "td3bc":
-        from codesign.offline.td3bc import Actor, TD3BCConfig
-
         lc = TD3BCConfig.from_dict(ckpt["learner"])
         net = Actor(S, A, lc.hidden, lc.max_action, torch.zeros(S), torch.ones(S))
         net.load_state_dict(ckpt["actor"])  # the data's state normalization comes with it
     else:
-        from codesign.offline.dt import DecisionTransformer, DTConfig
-
         net = DecisionTransformer(S, A, DTConfig.from_dict(ckpt["learner"]))
         net.load_state_dict(ckpt["model"])
     return net.to(device).eval()
@@ -102,8 +100,6 @@ class EnvPolicy:
         self.net = policy_network(ckpt, dev)
         self.dt = None
         if self.kind == "dt":
-            from codesign.offline.dt import DTPolicy
-
             self.dt = DTPolicy(self.net, env.num_envs, float(ckpt["target_return"]), dev)
 
     def _state(self, obs) -> torch.Tensor:
@@ -121,8 +117,6 @@ class EnvPolicy:
 
 def evaluate(cfg, xi, checkpoint: str, out_json=None, env=None) -> dict:
     """parkour.api.evaluate for an rsl-rl or an offline checkpoint (same robots, episodes and statistics)."""
-    from parkour import api
-
     ckpt = read_offline(checkpoint) if checkpoint else None
     if ckpt is None:
         return api.evaluate(cfg, xi, checkpoint, out_json=out_json, env=env)

@@ -25,10 +25,20 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from codesign.config import check_values
-from codesign.offline.policy import KINDS
+from codesign.grid import cell_xi, grid_values
+from codesign.offline.collect import collect_shard
+from codesign.offline.dataset import save_shard
+from codesign.offline.learn import learn, learner_config
+from codesign.offline.policy import KINDS, check_method_checkpoint
+from codesign.paths import given_checkpoint
 from envs.config import compose
 from envs.errors import UserError, one_line
+from envs.morphology import validate_xi_batch
+from parkour import api, jobs
+from parkour.checkpoints import list_checkpoints, read_checkpoint
 from parkour.interrupts import sigterm_as_interrupt
+from parkour.job_config import configure_torch, seed_everything, with_xi
+from parkour.runner import inference_policy
 
 IDENTITY = ("method", "task", "morphologies", "generalist", "expert_iterations", "collect_steps", "num_envs",
             "stochastic")
@@ -36,8 +46,6 @@ IDENTITY = ("method", "task", "morphologies", "generalist", "expert_iterations",
 
 def typical_morphologies(grid, limits) -> np.ndarray:
     """The cells on both diagonals of the heatmap's grid, centre excluded (16 of the paper's 9 × 9), as ξ rows."""
-    from codesign.grid import cell_xi, grid_values
-
     v = grid_values(grid, limits)
     n = len(v)
     cells = sorted({(i, i) for i in range(n)} | {(i, n - 1 - i) for i in range(n)})
@@ -47,8 +55,6 @@ def typical_morphologies(grid, limits) -> np.ndarray:
 
 
 def _morphologies(oc, bounds) -> np.ndarray:
-    from envs.morphology import validate_xi_batch
-
     if oc.morphologies:
         xis = np.asarray(oc.morphologies, dtype=float)
     else:
@@ -84,9 +90,6 @@ def claim(out_dir: Path, meta: dict, resume: bool) -> None:
 
 def _expert(cfg: DictConfig, xi, generalist: str, run_dir: Path, env, log) -> str:
     """The PPO expert of one morphology (the generalist itself when offline.expert_iterations = 0)."""
-    from parkour import api
-    from parkour.checkpoints import list_checkpoints
-
     its = int(cfg.offline.expert_iterations)
     if its <= 0:
         return generalist
@@ -102,10 +105,6 @@ def _expert(cfg: DictConfig, xi, generalist: str, run_dir: Path, env, log) -> st
 
 
 def _collect(cfg: DictConfig, xi, expert: str, env) -> dict:
-    from codesign.offline.collect import collect_shard
-    from parkour.checkpoints import read_checkpoint
-    from parkour.runner import inference_policy
-
     env.set_morphology(np.asarray(xi, dtype=float))
     policy = inference_policy(env, cfg, read_checkpoint(expert), expert)
     return collect_shard(env, policy, int(cfg.offline.collect_steps), bool(cfg.offline.stochastic))
@@ -113,10 +112,6 @@ def _collect(cfg: DictConfig, xi, expert: str, env) -> dict:
 
 def gather(cfg: DictConfig, out_dir: Path, generalist: str, xis: np.ndarray, log=print) -> list[Path]:
     """Stages 1 and 2 for every morphology not yet recorded; one simulator for all of them."""
-    from codesign.offline.dataset import save_shard
-    from parkour import jobs
-    from parkour.job_config import configure_torch, seed_everything, with_xi
-
     shards = [out_dir / "shards" / f"m{k:02d}.pt" for k in range(len(xis))]
     todo = [k for k, p in enumerate(shards) if not p.exists()]
     if not todo:
@@ -139,10 +134,6 @@ def gather(cfg: DictConfig, out_dir: Path, generalist: str, xis: np.ndarray, log
 
 
 def main_job(cfg: DictConfig, log=print) -> Path:
-    from codesign.offline.learn import learn, learner_config
-    from codesign.offline.policy import check_method_checkpoint
-    from codesign.paths import given_checkpoint
-
     check_values(cfg)  # every numeric key, before anything is read from the config
     oc = cfg.offline
     if str(oc.method) not in KINDS:

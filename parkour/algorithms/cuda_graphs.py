@@ -15,6 +15,7 @@ import torch
 from tensordict import TensorDict
 
 from rsl_rl.algorithms import PPO
+from rsl_rl.utils import resolve_callable
 
 import parkour.algorithms as algorithms
 from parkour.algorithms.graphed_act import GraphedAct
@@ -83,8 +84,6 @@ def with_cuda_graphs(cls: type) -> type:
 
 def class_name_with_cuda_graphs(class_name: str) -> str:
     """"module:Class" of an rsl-rl algorithm -> the "module:Class" of its composition with CudaGraphs."""
-    from rsl_rl.utils import resolve_callable
-
     return f"{__name__}:{with_cuda_graphs(resolve_callable(class_name)).__name__}"
 
 
