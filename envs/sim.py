@@ -63,10 +63,11 @@ class QuadrupedSim:
     num_dof = 12
     BODY_CONTACT_NAMES = ("trunk",) + tuple(f"{leg}_{part}" for leg in morph.LEGS for part in ("thigh", "calf"))
 
-    def __init__(self, xi, *, cfg, device: str = "cpu", heights=None, resolution: float = 0.05,
+    def __init__(self, xi, *, cfg, device: str = "cpu", heights=None, resolution: float | None = None,
                  origin_xy=(0.0, 0.0), spawn_pos=None, stand_pose=None, eta, terrain_boxes=None,
                  plane_height: float = 0.0):
         """xi (N, 4): the robots' legs, checked by the caller (ParkourEnv's config, its set_morphology).
+        heights (ny, nx), resolution, origin_xy: a shared heightfield (envs.terrain.Terrain's), else a plane.
         eta: the PD correction's coefficients {a, b, c, d} of paper eq. (1) (cfg.morphology.eta).
         stand_pose: (height (N,), pitch (N,)) of morphology.standing_pose(xi), if the caller already has it.
         terrain_boxes: (centre, half extents), each (N, S, 3): every world gets S static boxes of its own instead of

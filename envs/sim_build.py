@@ -203,9 +203,10 @@ def _add_hfield(builder, h, floor: float, resolution: float, corner_xy, terrain)
                                   custom_attributes={"mujoco:hfield_base": base})
 
 
-def build_model(cfg, num_worlds: int, device, heights=None, resolution: float = 0.05, origin_xy=(0.0, 0.0),
+def build_model(cfg, num_worlds: int, device, heights=None, resolution: float | None = None, origin_xy=(0.0, 0.0),
                 terrain_boxes: int = 0, plane_height: float = 0.0):
-    """One robot per world (+ ``terrain_boxes`` static boxes of its own), then the shared terrain."""
+    """One robot per world (+ ``terrain_boxes`` static boxes of its own), then the shared terrain: the heightfield
+    ``heights`` (vertex spacing ``resolution`` [m], vertex [0, 0] at ``origin_xy``), or a plane."""
     robot = quadruped_builder(cfg)
     add_box_slots(robot, cfg, terrain_boxes)
     scene = newton.ModelBuilder()

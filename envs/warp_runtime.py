@@ -119,9 +119,10 @@ def initialized() -> bool:
     return ctx.runtime is not None
 
 
-def configure(cache_dir=None, verbose: bool = False, compile_notice_s: float | None = None) -> None:
+def configure(cache_dir, *, verbose: bool, compile_notice_s: float | None) -> None:
     """Set Warp's kernel cache (before Warp initializes; later calls leave the cache of the running process as it
-    is), and install the logger that counts module loads and keeps Warp's info output to ``verbose``."""
+    is), and install the logger that counts module loads and keeps Warp's info output to ``verbose``; the values
+    of a job config's warp.cache_dir, verbose and warp.compile_notice_s (None: no compile notice)."""
     path = resolve_cache_dir(cache_dir)
     if path is not None and not initialized():
         wp.config.kernel_cache_dir = str(path)  # Warp appends its version: <path>/<warp version>
@@ -131,10 +132,8 @@ def configure(cache_dir=None, verbose: bool = False, compile_notice_s: float | N
 
 
 def configure_from(cfg) -> None:
-    """configure() from a composed job config (its ``warp`` node and ``verbose``; defaults where they are absent)."""
-    w = cfg.get("warp") if hasattr(cfg, "get") else None
-    w = w if w is not None else {}
-    configure(w.get("cache_dir"), bool(cfg.get("verbose", False)), w.get("compile_notice_s"))
+    """configure() from a job config (conf/job_defaults.yaml's ``warp`` node and ``verbose``)."""
+    configure(cfg.warp.cache_dir, verbose=bool(cfg.verbose), compile_notice_s=cfg.warp.compile_notice_s)
 
 
 def ensure_configured() -> None:

@@ -77,7 +77,7 @@ LOCKER = '''
 import sys, time
 from envs import warp_runtime
 
-warp_runtime.configure(sys.argv[1])
+warp_runtime.configure(sys.argv[1], verbose=False, compile_notice_s=None)
 t0 = time.monotonic()
 with warp_runtime.first_build_lock():
     print(f"HELD after {time.monotonic() - t0:.2f}", flush=True)

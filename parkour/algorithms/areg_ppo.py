@@ -23,7 +23,7 @@ class ARegPPO(GammaRegPPO):
 
     graphable_update = False  # the penalty rides on a critic forward hook, which the graphed step does not run
 
-    def __init__(self, *args, value_reg_coef: float = 1e-3, **kwargs) -> None:
+    def __init__(self, *args, value_reg_coef: float, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         if value_reg_coef < 0:
             raise ValueError(f"value_reg_coef must be >= 0, got {value_reg_coef}")

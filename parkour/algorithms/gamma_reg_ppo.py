@@ -19,7 +19,7 @@ from rsl_rl.algorithms import PPO
 class GammaRegPPO(PPO):
     """rsl-rl PPO whose advantages, value targets and time-out bootstrap use ``gamma_reg`` instead of ``gamma``.
 
-    ``gamma_reg=None`` (or equal to ``gamma``) is stock PPO, bit for bit.  ``reward_scaling=True`` multiplies the
+    ``gamma_reg`` equal to ``gamma`` is stock PPO, bit for bit (algo=normal).  ``reward_scaling=True`` multiplies the
     rewards the learner sees by γ_reg/γ (Appendix: the scaled problem is the one the regularizer argument is about);
     the logged rewards stay unscaled. (CUDA graphs for act and update come by composition:
     parkour.algorithms.cuda_graphs.)
@@ -28,12 +28,12 @@ class GammaRegPPO(PPO):
     def __init__(
         self,
         *args,
-        gamma: float = 0.99,
-        gamma_reg: float | None = None,
-        reward_scaling: bool = False,
+        gamma: float,
+        gamma_reg: float,
+        reward_scaling: bool,
         **kwargs,
     ) -> None:
-        gamma_reg = gamma if gamma_reg is None else float(gamma_reg)
+        gamma_reg = float(gamma_reg)
         if not 0.0 < gamma_reg <= 1.0 or not 0.0 < gamma <= 1.0:
             raise ValueError(f"discounts must lie in (0, 1]: gamma={gamma}, gamma_reg={gamma_reg}")
         # The parent's `gamma` is the discount used for learning: hand it γ_reg.

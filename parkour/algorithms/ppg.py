@@ -48,11 +48,11 @@ class PPGPPO(GammaRegPPO):
     def __init__(
         self,
         *args,
-        n_policy_iterations: int = 16,
-        aux_epochs: int = 6,
-        aux_num_mini_batches: int | None = None,
-        clone_coef: float = 1.0,
-        aux_learning_rate: float | None = None,
+        n_policy_iterations: int,
+        aux_epochs: int,
+        aux_num_mini_batches: int | None,
+        clone_coef: float,
+        aux_learning_rate: float | None,
         **kwargs,
     ) -> None:
         super().__init__(*args, **kwargs)
