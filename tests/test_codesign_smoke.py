@@ -9,11 +9,15 @@ import sys
 from pathlib import Path
 
 import pytest
+from omegaconf import OmegaConf
 
+from codesign import fitness
 from codesign.heatmap import run_heatmap
 from codesign.record import RECORD_NAME, finished_trials, read_record
 from codesign.run import run_codesign
 from envs.config import compose
+from envs.errors import UserError
+from parkour import api
 
 pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[1]
@@ -22,8 +26,6 @@ SMALL_BO = ["codesign.bo.num_restarts=2", "codesign.bo.raw_samples=32", "codesig
 
 @pytest.fixture(scope="module")
 def generalist(tmp_path_factory) -> str:
-    from parkour import api
-
     out = api.pretrain(api.load_config("pretrain", ["experiment=smoke"]), tmp_path_factory.mktemp("pre") / "run")
     return out["checkpoint"]
 

@@ -119,6 +119,7 @@ KILLED_RUN = r"""
 import signal, sys, time
 signal.signal(signal.SIGINT, signal.default_int_handler)  # Ctrl-C even when started in the background
 from codesign.run import run_codesign
+from envs.config import compose
 
 def sleepy(xi, trial_dir):
     time.sleep(300)
