@@ -1,7 +1,5 @@
-"""A job's config: composing it (Hydra), the overrides a resumed run keeps, checking its values and ξ before anything
-is built, and the process-wide settings it implies (torch threads / TF32, seeds).
-
-Named job_config rather than config: codesign.config composes the co-design configs.
+"""A job's config (composed by envs.config.compose): the overrides a resumed run keeps, checking its values and ξ
+before anything is built, and the process-wide settings it implies (torch threads / TF32, seeds).
 """
 
 from __future__ import annotations
@@ -14,13 +12,12 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from envs.config import compose, device_error
+from envs.config import device_error
 from envs.errors import UserError, one_line
 from envs.morphology import validate_bounds, validate_xi
 from parkour.config_rules import check_config
 from parkour.distributed import rank_info
 
-REPO = Path(__file__).resolve().parents[1]
 # What a resumed run may change on the command line (where it runs, how long, how fast; not what it learns: the
 # CUDA graphs of the rollout policy step, of the update, of the terrain-box writes and of the resets replay the same
 # computation); everything else comes from the run dir's saved overrides.
