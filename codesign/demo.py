@@ -19,6 +19,8 @@ import time
 from pathlib import Path
 
 from codesign.config import compose_config
+from codesign.record import load_run
+from codesign.report import separation, summarize
 from codesign.space import CodesignError
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -58,6 +60,19 @@ def shipped_checkpoint(default, learner_class: str | None = None) -> tuple[str, 
     if path.is_file() and (extra := layout_overrides(path, learner_class)) is not None:
         return str(path), extra
     return None
+
+
+def verdict(run_dir: Path) -> str:
+    """One sentence on what the demo's ranking shows: whether its best two designs differ beyond the noise of
+    evaluations this small (the report's fitness section says more)."""
+    ranked = summarize(*load_run(run_dir))["ranked"]
+    z = separation(ranked[0], ranked[1]) if len(ranked) >= 2 else None
+    if z is None:
+        return "too few finished trials to compare"
+    if z > 2:
+        return f"the best design leads the second by {z:.1f} standard errors"
+    return (f"the best two designs are {z:.2f} standard errors apart, within the noise of evaluations this small: "
+            f"at CPU scale the demo checks the pipeline, it does not rank designs")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -103,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"codesign.demo: error: {e}", file=sys.stderr)
             return 2
         raise
-    print(f"[demo] 3/3 done in {time.perf_counter() - t_start:.0f} s")
+    print(f"[demo] 3/3 done in {time.perf_counter() - t_start:.0f} s; {verdict(run_dir)}")
     print(f"[demo] report: {run_dir / 'report.md'}")
     return 0
 

@@ -54,6 +54,11 @@ def summarize(meta: dict, events: list[dict]) -> dict:
             "ranked": ranked, "best": ranked[0] if ranked else None, "times": times}
 
 
+def _eval(trial: dict, key: str):
+    """One of the evaluation's statistics of a trial line (under "eval", codesign.loop), or None."""
+    return (trial.get("eval") or {}).get(key)
+
+
 def _pct(v) -> str:
     return "—" if v is None else f"{100 * float(v):.0f} %"
 
@@ -83,8 +88,8 @@ def fitness_section(summary: dict) -> list[str]:
         lines.append(f"- reward: **not** the one the pretrained checkpoint was trained with (differs in "
                      f"{', '.join(rew['differs'])}; its config.yaml)")
     if done:
-        cleared = [t.get("obstacles_cleared") for t in done if t.get("obstacles_cleared") is not None]
-        falls = [t.get("fall_rate") for t in done if t.get("fall_rate") is not None]
+        cleared = [v for t in done if (v := _eval(t, "obstacles_cleared")) is not None]
+        falls = [v for t in done if (v := _eval(t, "fall_rate")) is not None]
         if cleared:
             lines.append(f"- obstacles cleared per robot: {min(cleared):.2f} to {max(cleared):.2f} over the "
                          f"{len(done)} trials (mean {np.mean(cleared):.2f})"
@@ -100,7 +105,7 @@ def fitness_section(summary: dict) -> list[str]:
         else:
             verdict = "beyond the evaluation noise" if z > 2 else "**within the evaluation noise** (< 2 SE)"
             lines.append(f"- best against second best: {ranked[0]['fitness'] - ranked[1]['fitness']:.3g} apart, "
-                         f"{z:.1f} standard errors: {verdict}")
+                         f"{z:.2f} standard errors: {verdict}")
     return lines + [""]
 
 
@@ -229,7 +234,7 @@ def render_markdown(summary: dict) -> str:
     for r, tr in enumerate(summary["ranked"][:5], 1):
         lines.append(f"| {r} | {tr['trial']} | {tr['source']} | " + " | ".join(f"{v:.3f}" for v in tr["xi"]) +
                      f" | {tr['fitness']:.4g} | {_num(tr.get('stderr'), '.3g')} | "
-                     f"{_num(tr.get('obstacles_cleared'), '.2f')} | {_pct(tr.get('fall_rate'))} | "
+                     f"{_num(_eval(tr, 'obstacles_cleared'), '.2f')} | {_pct(_eval(tr, 'fall_rate'))} | "
                      f"{tr.get('iterations') or 0} | {_hms(tr.get('finetune_s'))} | {_hms(tr.get('evaluate_s'))} |")
     total = t["finetune_s"] + t["evaluate_s"] + t["bo_s"]
     lines += ["", "## Wall time", "", "| part | time | share |", "|---|---|---|"]

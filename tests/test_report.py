@@ -104,3 +104,27 @@ def test_report_video_shows_the_best_candidate_beside_the_nominal_robot(tmp_path
     assert (tmp_path / "best_vs_nominal.mp4").stat().st_size > 1000
     text = (tmp_path / "report.md").read_text()
     assert "best_vs_nominal.mp4" in text and "On the fitness course" in text and "(orange)" in text
+
+
+@pytest.mark.parametrize("gap, cleared, verdict", [(3.0, 2.5, "beyond the evaluation noise"),
+                                                   (0.2, 0.0, "within the evaluation noise")])
+def test_report_says_what_the_fitness_measured(tmp_path, gap, cleared, verdict):
+    """The course and reward from the record's meta, obstacles cleared and falls per trial, and whether the best two
+    differ beyond noise; a fitness of robots that cleared nothing is called a pipeline check."""
+    course = {"course": True, "task": "long_jump", "placement": "every level, fixed order", "levels": 10,
+              "obstacles": {"gap": {"width": [0.1, 1.4]}}, "robots": 256, "episode_s": 20.0, "seed": 1,
+              "reward": {"as_trained": False, "differs": ["scales"]}}
+    meta = {"task": "long_jump", "bounds": [0.6, 1.4], "method": "ours", "xi_names": NAMES, "checkpoint": "/c.pt",
+            "fitness": course}
+    with TrialRecord(tmp_path, meta) as rec:
+        for i, f in enumerate([10.0, 10.0 + gap]):
+            xi = [0.8 + 0.2 * i] * 4
+            rec.append({"type": "pending", "trial": i, "attempt": 0, "source": "sobol", "xi": xi,
+                        "xi_unit": [0.5] * 4})
+            rec.append({"type": "trial", "trial": i, "attempt": 0, "source": "sobol", "xi": xi, "status": "done",
+                        "fitness": f, "stderr": 0.5, "eval": {"obstacles_cleared": cleared, "fall_rate": 0.25}})
+    text = write_report(tmp_path).read_text()
+    assert "256 robots placed every level, fixed order (10 levels), gap width 0.1-1.4 m; one 20 s episode" in text
+    assert "**not** the one the pretrained checkpoint was trained with (differs in scales" in text
+    assert f"| {cleared:.2f} | 25 % |" in text and verdict in text
+    assert ("pipeline check" in text) == (cleared == 0.0)
