@@ -14,6 +14,8 @@ training envs never see it.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 
@@ -64,8 +66,6 @@ def reward_source(cfg: DictConfig, checkpoint: str | None) -> dict:
     """Whether the evaluation's reward (cfg.env.rewards) is the one ``checkpoint`` was trained with, from the run's
     config.yaml beside it (a run dir, or a shipped checkpoint's folder): {"as_trained": True|False|None, "differs":
     [reward keys whose values differ]}; None where no such config is there to compare with."""
-    from pathlib import Path
-
     saved = Path(str(checkpoint)).parent / "config.yaml" if checkpoint else None
     trained = OmegaConf.select(OmegaConf.load(saved), "env.rewards") if saved and saved.is_file() else None
     if trained is None:
