@@ -20,6 +20,8 @@ from pathlib import Path
 
 import torch
 
+from codesign.record import load_run
+from codesign.report import separation, summarize
 from codesign.run import run_codesign
 from envs.config import compose
 from envs.errors import UserError
@@ -62,6 +64,19 @@ def shipped_checkpoint(default, learner_class: str | None = None) -> tuple[str, 
     return None
 
 
+def verdict(run_dir: Path) -> str:
+    """One sentence on what the demo's ranking shows: whether its best two designs differ beyond the noise of
+    evaluations this small (the report's fitness section says more)."""
+    ranked = summarize(*load_run(run_dir))["ranked"]
+    z = separation(ranked[0], ranked[1]) if len(ranked) >= 2 else None
+    if z is None:
+        return "too few finished trials to compare"
+    if z > 2:
+        return f"the best design leads the second by {z:.1f} standard errors"
+    return (f"the best two designs are {z:.2f} standard errors apart, within the noise of evaluations this small: "
+            f"at CPU scale the demo checks the pipeline, it does not rank designs")
+
+
 def main(argv: list[str] | None = None) -> int:
     t_start = time.perf_counter()
     overrides = list(sys.argv[1:] if argv is None else argv)
@@ -92,12 +107,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[demo] 2/3 co-design: {cfg.codesign.n_trials} trials on task={cfg.task.name} "
               f"({cfg.codesign.n_init} Sobol, then qLogNEI), {cfg.runner.max_iterations} fine-tune iterations "
               f"x {cfg.env.num_envs} robots each", flush=True)
-
         run_dir = run_codesign(cfg, overrides=cd_overrides)  # resumable: python -m codesign.run run_dir=...
     except UserError as e:
         print(f"codesign.demo: error: {e}", file=sys.stderr)
         return 2
-    print(f"[demo] 3/3 done in {time.perf_counter() - t_start:.0f} s")
+    print(f"[demo] 3/3 done in {time.perf_counter() - t_start:.0f} s; {verdict(run_dir)}")
     print(f"[demo] report: {run_dir / 'report.md'}")
     return 0
 
