@@ -28,6 +28,7 @@ import os
 import queue
 import signal
 import socket
+import subprocess
 import threading
 import time
 import traceback
@@ -38,11 +39,9 @@ import submitit
 import torch
 from omegaconf import OmegaConf
 from submitit.core.utils import UncompletedJobError
-import subprocess
 
 from codesign.loop import _call_fitness
 from envs.errors import TrialError, UserError
-
 
 MODES = ("local", "submitit_local", "gpus", "slurm")
 TIMING_KEYS = ("finetune_s", "evaluate_s", "iterations", "checkpoint")

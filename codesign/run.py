@@ -99,7 +99,6 @@ def run_codesign(cfg: DictConfig, fitness: Callable | None = None, log: Callable
     dispatched = str(cd.dispatch) != "local"
     if dispatched and cfg.get("warp") is not None and cfg.warp.get("cache_dir"):
         # every job compiles into (or loads from) the kernel cache this process names, wherever it starts
-
         cfg.warp.cache_dir = str(resolve_cache_dir(cfg.warp.cache_dir))
     if fitness is None:  # dispatched: each job is a fresh process running one candidate in-process
         fitness = ParkourFitness(cfg, meta["method"], checkpoint,

@@ -43,17 +43,17 @@ import warnings
 import numpy as np
 import torch
 import warp as wp
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
+from envs import episodes as E
 from envs import morphology as morph
 from envs import observations as O
 from envs import rewards as R
+from envs import task_terms as K
 from envs import terrain as T
 from envs.cuda_graphs import capture, side_stream
-from envs import episodes as E
-from envs import task_terms as K
 from envs.sim import QuadrupedSim
 
 HIP_IDX = (0, 3, 6, 9)

@@ -24,8 +24,8 @@ import warp as wp
 from omegaconf import DictConfig, OmegaConf
 
 import newton
-from newton.sensors import SensorContact
 from mujoco_warp import OverflowType
+from newton.sensors import SensorContact
 
 from envs import morphology as morph
 from envs import warp_runtime

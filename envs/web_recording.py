@@ -37,7 +37,7 @@ CLIENT = "index.html"  # viser's client build: one self-contained page
 def check_available() -> None:
     """Raise UserError unless viser can be imported."""
     try:
-        import viser  # noqa: F401
+        import viser  # noqa: F401  (the probe: whether it imports is the check)
     except ImportError as e:
         raise UserError(f"the web recording needs viser (make install; play.web=false skips it): {e}") from None
 

@@ -18,8 +18,6 @@ are one line and exit 2.
 
 from __future__ import annotations
 
-from envs.config import compose
-from envs.errors import UserError, one_line
 import envs.render as render  # noqa: I001  (first: it selects MuJoCo's offscreen backend before MuJoCo is imported)
 import envs.web_recording as web
 
@@ -27,13 +25,15 @@ import json
 import sys
 from pathlib import Path
 
+import imageio_ffmpeg
 import numpy as np
 import torch
 from omegaconf import OmegaConf
-import imageio_ffmpeg
 from PIL import Image, ImageDraw
 
 from envs import terrain as T
+from envs.config import compose
+from envs.errors import UserError, one_line
 from envs.morphology import validate_xi_batch
 from parkour import jobs
 from parkour.checkpoints import precheck_algo, read_checkpoint
@@ -113,7 +113,6 @@ def record(cfg, web_dir: Path | None = None) -> dict:
     """Run the robots of ``cfg`` (conf/play.yaml composed) and render them: dict(frames, snapshots, snapshot_t,
     rows (per frame: time, trunk positions, their pixels, episode ends), meta, web (the paths of the web recording
     written to ``web_dir``, if one is given; else empty))."""
-
     pc = cfg.play
     xis = robots(cfg)
     if OmegaConf.is_missing(cfg, "checkpoint") or not cfg.checkpoint:

@@ -60,7 +60,6 @@ def main(argv: list[str] | None = None) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-
     panels = []
     for d in a.dirs:
         if not (d / "trials.jsonl").is_file():

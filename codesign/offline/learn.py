@@ -79,7 +79,6 @@ def learn(cfg: DictConfig, out_dir: Path, shard_paths: list[Path], log=print) ->
     def save():
         atomic_torch_save({"learner": holder.state_dict(), "rng": gen.get_state(), "step": step}, state_path)
 
-
     writer = SummaryWriter(str(out_dir / "tensorboard"), purge_step=step)
     sums: dict[str, torch.Tensor] = {}
     counts: dict[str, int] = {}
