@@ -403,6 +403,7 @@ RULES: dict[str, Rule] = {
     "experiments.jump_ladder.threshold": UNIT,
     "experiments.jump_ladder.min_attempts": Int(1),
     "experiments.jump_ladder.value_decimals": Int(0, 12),
+    "experiments.tab3.xi_decimals": Int(0, 12),
 }
 
 # (key a, key b, the check on their values, what it requires): both keys present and valid, else skipped
