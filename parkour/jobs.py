@@ -167,8 +167,8 @@ def train(cfg: DictConfig, run_dir: Path, init_checkpoint: str | None = None, ov
             it = runner.current_learning_iteration
             if it is not None and main:
                 runner.save(str(run_dir / f"model_{it}.pt"))
-            print(f"[{cfg.job}] interrupted after iteration {it}; resume=true continues from model_{it}.pt",
-                  flush=True)
+            print(f"[{cfg.job}] interrupted after iteration {it}; resume=true continues from model_{it}.pt"
+                  if it is not None else f"[{cfg.job}] interrupted before its first iteration", flush=True)
     else:
         print(f"[{cfg.job}] {run_dir} already has {done} of {total} iterations", flush=True)
     exported = export_policy(runner, run_dir, cfg.runner.export) if main else {}
