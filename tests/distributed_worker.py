@@ -42,8 +42,8 @@ class _Grab:
 
 def main() -> int:
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from parkour import api, distributed, jobs
-    from tests.synthetic_vec_env import PointMassVecEnv
+    from parkour import api, distributed, jobs  # after sys.path.insert above: this checkout's packages
+    from tests.synthetic_vec_env import PointMassVecEnv  # after sys.path.insert above: tests/ from the repository root
 
     base, out = Path(sys.argv[1]), Path(sys.argv[2])
     info = distributed.rank_info()

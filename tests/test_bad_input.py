@@ -6,17 +6,23 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
 import torch
 
 from codesign import run as codesign_run
-from codesign.record import RECORD_NAME, finished_trials, pending_trials, read_record
+from codesign.config import cli_main
+from codesign.offline import policy as policies
+from codesign.record import RECORD_NAME, TrialRecord, finished_trials, pending_trials, read_record
+from codesign.space import SearchSpace
 from envs.errors import UserError
-from parkour import cli, jobs
+from parkour import api, cli, diagnose, jobs
 from parkour.checkpoints import read_checkpoint
 
 REPO = Path(__file__).resolve().parents[1]
@@ -98,10 +104,8 @@ CODESIGN_CASES = [*CASES, ("runner.max_iterations=-1", "runner.max_iterations"),
 @pytest.mark.parametrize("override,msg", CODESIGN_CASES)
 def test_codesign_checks_its_candidates_configs_before_the_first_candidate(override, msg, tmp_path, capsys):
     # A bad value in a candidate's fine-tune or evaluation would otherwise fail every trial in turn.
-    from codesign.run import main as codesign_main
-
     run = tmp_path / "run"
-    assert codesign_main([*SMOKE, f"run_dir={run}", override]) == 2
+    assert codesign_run.main([*SMOKE, f"run_dir={run}", override]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and msg in err, err
     assert not run.exists()
@@ -118,7 +122,7 @@ def test_codesign_checks_its_candidates_configs_before_the_first_candidate(overr
 ])
 def test_a_bad_number_anywhere_is_one_line_naming_the_key_and_nothing_is_written(job, override, msg, tmp_path,
                                                                                  capsys):
-    from parkour import diagnose, play
+    from parkour import play  # here, not at the top: importing it sets MUJOCO_GL=egl for the whole test process
 
     run = tmp_path / "run"
     args = [*SMOKE, *(NEEDS.get(job) or [f"checkpoint={GENERALIST}"]), override, f"hydra.run.dir={run}"]
@@ -132,10 +136,8 @@ def test_a_bad_number_anywhere_is_one_line_naming_the_key_and_nothing_is_written
 
 
 def test_more_initial_sobol_points_than_trials_is_refused(tmp_path, capsys):
-    from codesign.run import main as codesign_main
-
     run = tmp_path / "run"
-    assert codesign_main([*SMOKE, f"run_dir={run}", "codesign.n_trials=3", "codesign.n_init=8"]) == 2
+    assert codesign_run.main([*SMOKE, f"run_dir={run}", "codesign.n_trials=3", "codesign.n_init=8"]) == 2
     err = capsys.readouterr().err.strip()
     assert "codesign.n_init (8) must not exceed codesign.n_trials (3)" in err and len(err.splitlines()) == 1
     assert not run.exists()
@@ -219,9 +221,6 @@ def _codesign_args(run, *extra):
 
 
 def test_interrupted_finetune_leaves_the_trial_pending(tmp_path, monkeypatch, capsys):
-    from codesign.offline import policy as policies
-    from parkour import api
-
     def interrupted_finetune(cfg, xi, checkpoint, run_dir, overrides=None, env=None):
         return {"interrupted": True, "checkpoint": str(Path(run_dir) / "model_0.pt"), "iterations": 1}
 
@@ -245,8 +244,6 @@ def test_interrupted_finetune_leaves_the_trial_pending(tmp_path, monkeypatch, ca
 
 
 def test_non_finite_fitness_is_a_failed_trial_and_no_result_file(tmp_path, monkeypatch):
-    from codesign.offline import policy as policies
-
     run = tmp_path / "cd"
     monkeypatch.setattr(policies, "evaluate", _fake_evaluate(math.nan))
     assert codesign_run.main(_codesign_args(run, "codesign.method=online_pcodp")) == 0
@@ -259,12 +256,6 @@ def test_non_finite_fitness_is_a_failed_trial_and_no_result_file(tmp_path, monke
 def test_sigterm_stops_a_codesign_cli_as_ctrl_c_does(capsys):
     # A scheduler's kill or `timeout` sends SIGTERM: the candidate in flight must stay pending (the KeyboardInterrupt
     # path, tested with SIGINT in test_dispatch), not die half-recorded.
-    import os
-    import signal
-    import time
-
-    from codesign.config import cli_main
-
     def body(argv):
         os.kill(os.getpid(), signal.SIGTERM)
         time.sleep(10)  # interrupted long before
@@ -288,9 +279,6 @@ def test_tool_clis_refuse_a_directory_as_out_and_a_missing_gpu(tmp_path):
 
 def test_a_run_dir_with_trials_but_no_record_is_refused(tmp_path):
     # An emptied or deleted trials.jsonl must not start a new run over the old trial directories.
-    from codesign.space import SearchSpace
-    from codesign.record import TrialRecord
-
     (tmp_path / "trials" / "0000").mkdir(parents=True)
     (tmp_path / RECORD_NAME).write_text("")
     meta = {"task": "t", "bounds": SearchSpace.from_bounds([0.6, 1.4], limits=[0.6, 1.4]).bounds, "method": "ours"}
@@ -308,9 +296,6 @@ def test_a_run_dir_that_cannot_be_created_is_refused_before_the_evaluation(tmp_p
 
 
 def test_a_record_line_with_a_xi_of_another_length_is_one_clear_error(tmp_path):
-    from codesign.space import SearchSpace
-    from codesign.record import TrialRecord
-
     space = SearchSpace.from_bounds([0.6, 1.4], limits=[0.6, 1.4])
     meta = {"task": "t", "bounds": space.bounds, "method": "ours", "xi_names": list(space.names)}
     with TrialRecord(tmp_path, meta) as rec:

@@ -12,6 +12,7 @@ import pytest
 from omegaconf import OmegaConf
 
 from codesign import fitness
+from codesign.demo import REPO_ROOT, shipped_checkpoint
 from codesign.heatmap import run_heatmap
 from codesign.record import RECORD_NAME, finished_trials, read_record
 from codesign.run import run_codesign
@@ -63,8 +64,6 @@ def test_codesign_cli_end_to_end(generalist, tmp_path):
 
 
 def test_the_demo_takes_the_configured_checkpoint_not_any_newest_file(tmp_path):
-    from codesign.demo import REPO_ROOT, shipped_checkpoint
-
     path, extra = shipped_checkpoint(compose("codesign", []).checkpoint)
     assert path == str(REPO_ROOT / "checkpoints" / "generalist" / "model.pt")
     assert "algo=dreg" in extra and "algo.actor.hidden_dims=[512, 256, 128]" in extra  # the checkpoint's layout

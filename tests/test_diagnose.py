@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -66,9 +67,6 @@ def test_the_training_curriculum_is_read_with_the_terrain_it_was_trained_on():
 def test_foot_lift_is_how_far_the_feet_rise_in_the_first_episode_over_ground_not_pits():
     """Robot 0 swings its feet 2 -> 10 cm over flat ground, robot 1 shuffles 2 -> 4 cm and then, in a second episode
     (its step counter went back), flies up: lifts 0.08 and 0.02 m. Heights over a pit do not count."""
-    import torch
-    from types import SimpleNamespace
-
     n, T_ = 2, 200
     pit = torch.zeros(T_, dtype=torch.bool)
     pit[50:60] = True                                              # robot 0 is over a pit at these steps

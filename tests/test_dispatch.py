@@ -14,6 +14,7 @@ import stat
 import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import cloudpickle
@@ -200,8 +201,6 @@ def test_gpus_mode_gives_each_candidate_its_own_gpu(tmp_path):
 
 
 def test_gpu_pool_queues_candidates_beyond_the_gpus(tmp_path):
-    from concurrent.futures import ThreadPoolExecutor
-
     dsp = SubmititDispatch(slow_bowl, "gpus", timeout_min=10, gpus=[3], gpus_per_job=0, slurm={}, results_timeout_s=1,
                            poll_s=0.2)
     with ThreadPoolExecutor(2) as ex:

@@ -15,6 +15,7 @@ import pytest
 from omegaconf import OmegaConf
 
 from envs.errors import UserError
+from envs.parkour_env import ParkourEnv, initial_xi
 from parkour import api, distributed as D
 
 REPO = Path(__file__).resolve().parents[1]
@@ -83,8 +84,6 @@ def test_morphology_shards_are_disjoint_reproducible_and_make_up_the_single_proc
 
 
 def test_single_process_design_is_what_the_env_samples():
-    from envs.parkour_env import initial_xi
-
     cfg = api.load_config("pretrain", ["experiment=smoke"])
     assert D.shards_spatial_dr(cfg)
     np.testing.assert_array_equal(initial_xi(cfg, 12, np.random.default_rng(4)),
@@ -94,8 +93,6 @@ def test_single_process_design_is_what_the_env_samples():
 
 
 def test_rank_shard_gives_the_real_env_its_share(tmp_path):
-    from envs.parkour_env import ParkourEnv
-
     cfg = api.load_config("pretrain", ["experiment=smoke", "seed=2"])  # rank 1 of 2: seed 3, base seed 2
     cfg.seed = 3
     env = ParkourEnv(cfg, "cpu")

@@ -10,6 +10,7 @@ import glob
 
 import pytest
 import torch
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from envs.parkour_env import ParkourEnv
 from parkour.runner import ParkourRunner, episode_weighted_logs
@@ -54,8 +55,6 @@ class _EveryThirdStepEnds(PointMassVecEnv):
 
 
 def test_the_runner_logs_episode_means(tmp_path):
-    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
-
     cfg = algo_cfg("dreg")
     env = _EveryThirdStepEnds(num_envs=4)
     runner = ParkourRunner(env, build_train_cfg(cfg["algo"], cfg["runner"]), str(tmp_path), "cpu", meta={},

@@ -11,10 +11,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scipy import stats as sps
+from torch.utils.tensorboard import SummaryWriter
 
 from codesign.experiments import curves, dr_comparison, jump_ladder
 from codesign.experiments import common as C
 from codesign.experiments import stats as S
+from envs import terrain as T
+from parkour import api
+from parkour.checkpoints import list_checkpoints
+from parkour.course import course_config
 from parkour.runlog import break_at_gaps, moving_average, read_curve
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -186,8 +191,6 @@ def test_curves_cli_from_progress_jsonl(tmp_path, capsys):
 
 
 def test_curves_tensorboard_fallback_and_scalar_export(tmp_path, capsys):
-    from torch.utils.tensorboard import SummaryWriter
-
     run = tmp_path / "tb_only"
     w = SummaryWriter(str(run))
     for it in range(40):
@@ -218,9 +221,6 @@ SMOKE = ["experiment=smoke"]
 @pytest.fixture(scope="module")
 def smoke_policies(tmp_path_factory):
     """The first and last checkpoints of a smoke pre-training (2 iterations, one checkpoint each): two policies."""
-    from parkour import api
-    from parkour.checkpoints import list_checkpoints
-
     run = tmp_path_factory.mktemp("exp") / "pretrain"
     api.pretrain(api.load_config("pretrain", SMOKE + ["runner.save_interval=1"]), run)
     ckpts = list_checkpoints(run)
@@ -259,10 +259,6 @@ def test_dr_comparison_real_run_is_paired_and_resumable(smoke_policies, tmp_path
 
 
 def test_jump_ladder_real_run_reads_the_terrain_ladder(smoke_policies, tmp_path):
-    from envs import terrain as T
-    from parkour import api
-    from parkour.course import course_config
-
     _, p1 = smoke_policies
     settings = C.load_settings("jump_ladder")
     out = tmp_path / "jl"

@@ -14,6 +14,7 @@ from envs.cuda_graphs import capture
 from parkour.algorithms import GammaRegPPO
 from parkour.algorithms.cuda_graphs import CudaGraphs
 from parkour.algorithms.graphed_update import GraphedUpdate, graph_safe_sampling, unsupported_reason
+from parkour.train_cfg import build_train_cfg
 from tests.algo_helpers import algo_cfg, make_runner, params
 
 
@@ -108,8 +109,6 @@ def test_unsupported_configurations_fall_back():
 
 
 def test_cuda_graphs_are_composed_with_the_algorithm_only_when_switched_on():
-    from parkour.train_cfg import build_train_cfg
-
     plain = _runner().alg
     assert type(plain) is GammaRegPPO and not isinstance(plain, CudaGraphs)  # the paper's algorithm alone
     composed = _runner(cuda_graph_update=True, cuda_graph_act=True).alg

@@ -20,8 +20,9 @@ import pytest
 import torch
 
 from envs.errors import UserError
-from parkour import api, cli, interrupts, jobs
-from parkour.checkpoints import list_checkpoints
+from envs.parkour_env import temporal_xi
+from parkour import api, cli, interrupts, jobs, ship
+from parkour.checkpoints import list_checkpoints, precheck_algo
 from parkour.job_config import resume_overrides, with_xi
 
 REPO = Path(__file__).resolve().parents[1]
@@ -248,8 +249,6 @@ def test_bad_input_gives_one_line_and_leaves_run_dirs_alone(pretrained, tmp_path
 
 
 def test_temporal_dr_switches_in_place(tmp_path):
-    from envs.parkour_env import temporal_xi
-
     cfg = api.load_config("pretrain", [*SMOKE, "dr=temporal", "runner.max_iterations=3"])
     out = api.pretrain(cfg, tmp_path / "tdr")
     grid = temporal_xi(cfg.dr)
@@ -261,8 +260,6 @@ def test_temporal_dr_switches_in_place(tmp_path):
 
 
 def test_ship_strips_the_optimizer_and_the_shipped_policy_fine_tunes(pretrained, tmp_path):
-    from parkour import ship
-
     run, _ = pretrained
     section = tmp_path / "ladder.md"
     section.write_text("**Jump ladder** table here\n")
@@ -334,8 +331,6 @@ def test_after_the_first_sigterm_further_ones_are_ignored():
 def test_a_checkpoint_loads_into_any_algo_of_its_learner_class():
     """normal and dreg are one learner (GammaRegPPO, gamma_reg the only difference): a D-Reg generalist fine-tunes
     under the default algo=normal and back; a PPG job refuses it, naming the algo to pass."""
-    from parkour.checkpoints import precheck_algo
-
     dreg = {"infos": {"algo": "dreg", "algo_class": "parkour.algorithms:GammaRegPPO"}}
     for algo in ("normal", "dreg"):
         precheck_algo(dreg, "m.pt", api.load_config("finetune", [*SMOKE, f"algo={algo}"]))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from codesign.offline.dataset import OfflineDataset, load_shard, save_shard, validate_shard
+from codesign.offline.dataset import OfflineDataset, load_shard, merge_shards, save_shard, validate_shard
 from codesign.offline.dt import DecisionTransformer, DTConfig, DTPolicy, DTTrainer
 from codesign.offline.td3bc import TD3BC, TD3BCConfig
 
@@ -295,8 +295,6 @@ def test_dt_policy_resets_only_done_envs():
 
 
 def test_merged_shards_sample_the_same_transitions_as_the_shards_apart():
-    from codesign.offline.dataset import OfflineDataset, merge_shards
-
     shards = [make_shard(T=12, N=3, seed=s) for s in (0, 1)]
     merged = merge_shards(shards)
     assert len(merged) == 1 and merged[0]["obs"].shape[1] == 6

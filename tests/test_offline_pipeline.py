@@ -7,9 +7,16 @@ import json
 import numpy as np
 import pytest
 import torch
+from omegaconf import OmegaConf
 
+from codesign.experiments import fig6
+from codesign.fitness import resolve_checkpoint
+from codesign.heatmap import run_heatmap
+from codesign.offline import policy as policies
 from codesign.offline import run as offline_run
+from codesign.offline.dt import DTPolicy
 from envs.errors import UserError
+from parkour import api
 
 MORPHS = "offline.morphologies=[[0.8,0.8,1.2,1.2],[1.2,1.2,0.8,0.8]]"
 TINY = ["experiment=smoke", MORPHS, "offline.collect_steps=30", "offline.save_every=5",
@@ -19,15 +26,11 @@ TINY = ["experiment=smoke", MORPHS, "offline.collect_steps=30", "offline.save_ev
 
 @pytest.fixture(scope="module")
 def generalist(tmp_path_factory) -> str:
-    from parkour import api
-
     out = api.pretrain(api.load_config("pretrain", ["experiment=smoke"]), tmp_path_factory.mktemp("pre") / "run")
     return out["checkpoint"]
 
 
 def _cfg(generalist, out_dir, *extra):
-    from parkour import api
-
     return api.load_config("offline", [*TINY, f"checkpoint={generalist}", f"out_dir={out_dir}", *extra])
 
 
@@ -44,8 +47,6 @@ def test_typical_morphologies_are_the_two_diagonals_without_the_centre():
 
 
 def test_td3bc_pipeline_resumes_and_gives_an_evaluable_policy(generalist, tmp_path):
-    from codesign.offline import policy as policies
-
     out = tmp_path / "td3bc"
     offline_run.main_job(_cfg(generalist, out, "offline.expert_iterations=1", "offline.train_steps=10"),
                          log=lambda m: None)
@@ -65,16 +66,11 @@ def test_td3bc_pipeline_resumes_and_gives_an_evaluable_policy(generalist, tmp_pa
     ck = policies.read_offline(model)
     assert ck["offline_kind"] == "td3bc" and ck["steps"] == 20
 
-    from parkour import api
-
     ev = policies.evaluate(api.load_config("evaluate", ["experiment=smoke", "task=long_jump"]),
                            [1.0, 1.0, 1.0, 1.0], str(model))
     assert ev["episodes"] == 4 and np.isfinite(ev["mean_return"])
 
     # the heatmap takes the offline model as it takes a generalist; Fig. 6 outlines the cells it was trained on
-    from codesign.experiments import fig6
-    from codesign.heatmap import run_heatmap
-
     hm = tmp_path / "hm"
     run_heatmap(api.load_config("heatmap", ["experiment=smoke", f"checkpoint={model}", f"out_dir={hm}",
                                             "heatmap.grid=[0.8,1.2,2]"]), log=lambda m: None)
@@ -93,11 +89,6 @@ def test_td3bc_pipeline_resumes_and_gives_an_evaluable_policy(generalist, tmp_pa
 
 
 def test_eat_policy_feeds_rewards_back_and_methods_check_the_checkpoint_kind(generalist, tmp_path):
-    from codesign.offline import policy as policies
-    from codesign.offline.dt import DTPolicy
-    from codesign.fitness import resolve_checkpoint
-    from parkour import api
-
     cfg_eat = _cfg(generalist, tmp_path / "eat", "offline.method=eat", "offline.expert_iterations=0",
                    "offline.train_steps=10")
 
@@ -125,8 +116,6 @@ def test_eat_policy_feeds_rewards_back_and_methods_check_the_checkpoint_kind(gen
     finally:
         DTPolicy.observe = observe
     assert len(seen) == ev["steps"]  # the transformer saw every step's reward (its return-to-go conditioning)
-
-    from omegaconf import OmegaConf
 
     def cfg(ck):
         return OmegaConf.create({"checkpoint": str(ck)})

@@ -12,8 +12,10 @@ from tests.conf import group
 from envs import morphology as M
 from envs import observations as O
 from envs import rewards as R
+from envs import terrain as T
 from envs.episodes import STAT_KEYS, episode_values
 from envs.parkour_env import ParkourEnv, _switch, assign_tiles, initial_xi, temporal_xi
+from envs.sim_build import base_quat_xyzw
 
 N = 6
 
@@ -264,8 +266,6 @@ def test_diverged_world_is_quarantined_and_reset(env):
 def test_box_terrain_follows_the_curriculum(env):
     """Default physics is the box terrain: a robot moved to another tile gets that tile's boxes in the solver (and its
     height scan reads them), the other robots keep theirs."""
-    from envs import terrain as T
-
     assert env.box_terrain
     lay = env.sim.layout
     local = lay.terrain_boxes - lay.shape_start
@@ -427,8 +427,6 @@ def _reset_worlds_start_at_spawn(device: str, steps: int = 30):
     its (possibly new) tile, the spawn yaw and its standing pitch, the default joint pose, at rest; and every world's
     solver boxes are its current tile's. This checks the reset itself, not two simulations against each other, so it
     holds on a GPU too, whose contact solver need not give the last bits twice alike."""
-    from envs.sim_build import base_quat_xyzw
-
     env = ParkourEnv(compose(reset_in_graph=True), device)
     gen = torch.Generator(device=device).manual_seed(3)
     ended = 0

@@ -8,8 +8,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import imageio_ffmpeg
 import numpy as np
 import pytest
+from PIL import Image
 
 from envs.config import compose
 
@@ -33,8 +35,6 @@ def played(tmp_path_factory):
 
 
 def test_video_frames_show_the_robots_where_the_simulator_has_them(played):
-    import imageio_ffmpeg
-
     meta = json.loads((played / "frames.json").read_text())
     reader = imageio_ffmpeg.read_frames(str(played / "play.mp4"))
     info = next(reader)
@@ -53,8 +53,6 @@ def test_video_frames_show_the_robots_where_the_simulator_has_them(played):
 
 
 def test_gif_and_strip_are_written(played):
-    from PIL import Image
-
     gif = Image.open(played / "play.gif")
     assert gif.n_frames == 11 and gif.size[0] == 320
     strip = Image.open(played / "strip.png")
@@ -80,7 +78,7 @@ def test_no_renderer_is_one_line_and_exit_2(tmp_path):
 
 
 def test_the_tile_played_is_named_by_its_type_when_none_is_given():
-    from parkour import play
+    from parkour import play  # here, not at the top: importing it sets MUJOCO_GL=egl for the whole test process
 
     cfg, _ = compose("play", ["task=long_jump"], run_dir=True)
     assert play.tile(cfg, None, 2) == (2, 0, "gap")          # the task's first column, by name (frames.json, log)

@@ -19,6 +19,7 @@ from envs import terrain as T
 from envs.parkour_env import ParkourEnv
 from envs.task_terms import read_state
 from parkour.checkpoints import adopt_checkpoint_layout
+from parkour.runner import build_runner
 from tests.conf import group
 from tests.test_parkour_env import compose
 
@@ -152,8 +153,6 @@ def test_a_checkpoint_keeps_the_network_widths_it_was_trained_with():
 def test_the_actor_reads_the_groups_runner_obs_groups_names():
     """runner.obs_groups.actor: [policy, privileged] (the paper's s_t, default) feeds e'_t and e_t to the actor,
     [policy] only proprioception, scan and history; the critic reads [critic] either way."""
-    from parkour.runner import build_runner
-
     cfg = envs_config.compose("pretrain", ["experiment=smoke", f"env.num_envs={N}"])
     env = ParkourEnv(cfg, "cpu")
     obs = env.get_observations()

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from PIL import Image
 
 from codesign.record import TrialRecord
 from codesign.report import write_report
@@ -97,8 +98,6 @@ def test_report_video_shows_the_best_candidate_beside_the_nominal_robot(tmp_path
                         "play.fps=10", "play.width=96", "play.height=64", "play.snapshot_every_s=0.2",
                         "torch_threads=1"], cwd=REPO, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
-    from PIL import Image
-
     strip = Image.open(tmp_path / "best_vs_nominal_strip.png")
     assert strip.size == (3 * 2 * 96, 64)                           # 0, 0.2, 0.4 s; two robots' pictures each
     assert (tmp_path / "best_vs_nominal.mp4").stat().st_size > 1000

@@ -11,6 +11,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from envs import warp_runtime
+
 REPO = Path(__file__).resolve().parents[1]
 
 SCRIPT = '''
@@ -66,11 +68,9 @@ def test_verbose_passes_warps_module_loads_through(tmp_path):
 
 
 def test_a_relative_cache_dir_is_relative_to_the_repository():
-    from envs.warp_runtime import REPO as root, resolve_cache_dir
-
-    assert resolve_cache_dir(".cache/warp") == root / ".cache" / "warp"
-    assert resolve_cache_dir("/shared/warp") == Path("/shared/warp")
-    assert resolve_cache_dir(None) is None
+    assert warp_runtime.resolve_cache_dir(".cache/warp") == warp_runtime.REPO / ".cache" / "warp"
+    assert warp_runtime.resolve_cache_dir("/shared/warp") == Path("/shared/warp")
+    assert warp_runtime.resolve_cache_dir(None) is None
 
 
 LOCKER = '''

@@ -9,6 +9,11 @@ machine with apt-get a missing chromium fails the test (make's test-deps step di
 
 from __future__ import annotations
 
+import base64
+import contextlib
+import io
+import itertools
+import json
 import os
 import re
 import shutil
@@ -22,9 +27,16 @@ from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import msgspec
 import numpy as np
 import pytest
+import viser
+import zstandard
+from newton.viewer import ViewerViser
+from PIL import Image
+from websockets.sync.client import connect
 
+from envs.morphology import template
 from tests.test_play import GENERALIST, ROOT
 
 XI = [[1, 1, 1, 1], [0.8, 0.8, 1.3, 1.3]]
@@ -64,9 +76,6 @@ def served(tmp_path_factory):
 def read_recording(path: Path) -> dict:
     """A .viser file (viser's StateSerializer.serialize): zstd around [msgpack length][msgpack][8-byte aligned
     binary buffers]; numpy arrays in the messages are placeholders {__binary_index, dtype}, resolved here."""
-    import msgspec
-    import zstandard
-
     data = path.read_bytes()
     inner = zstandard.ZstdDecompressor().decompress(data[8:], max_output_size=int.from_bytes(data[:8], "little"))
     n = int.from_bytes(inner[:8], "little")
@@ -89,8 +98,6 @@ def read_recording(path: Path) -> dict:
 
 
 def test_the_recording_holds_every_robots_own_legs_and_terrain_boxes(served):
-    from envs.morphology import template
-
     run, _ = served
     path = run / "web" / "recording.viser"
     assert path.stat().st_size > 10_000
@@ -128,8 +135,6 @@ def test_the_recording_holds_every_robots_own_legs_and_terrain_boxes(served):
 
 
 def test_the_job_serves_the_client_and_the_recording(served):
-    import viser
-
     run, url = served
     base = url.split("?")[0].rsplit("/", 1)[0]
     page = urllib.request.urlopen(url, timeout=30).read()
@@ -151,11 +156,6 @@ def _chromium() -> str:
 def _empty_recording(path: Path, seconds: float) -> None:
     """A recording of Newton's viser viewer without a model, as long as the play's: the same page and timeline,
     nothing in the scene."""
-    import contextlib
-    import io
-
-    from newton.viewer import ViewerViser
-
     with contextlib.redirect_stdout(io.StringIO()):
         viewer = ViewerViser(host="127.0.0.1", port=0, verbose=False, record_to_viser=str(path))
         for t in (0.0, seconds):
@@ -168,13 +168,6 @@ def _empty_recording(path: Path, seconds: float) -> None:
 def screenshot(exe: str, url: str, profile: Path, at: float, timeout: float = 120) -> np.ndarray:
     """(HEIGHT, WIDTH, 3) picture of viser's playback page ``url`` in headless Chromium, driven over the DevTools
     protocol: the page loaded, its playback run to ``at`` [s] and paused (space), then captured."""
-    import base64
-    import itertools
-    import json
-
-    from PIL import Image
-    from websockets.sync.client import connect
-
     browser = subprocess.Popen([exe, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", "about:blank"],
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + timeout
@@ -249,7 +242,7 @@ def test_headless_chromium_draws_both_robots(served, tmp_path):
     ("play.web=false", "it needs play.web=true"),
 ])
 def test_bad_serve_input_is_one_line_and_exit_2(tmp_path, capsys, override, message):
-    from parkour.play import main
+    from parkour.play import main  # here, not at the top: importing it sets MUJOCO_GL=egl for the whole test process
 
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
@@ -263,7 +256,7 @@ def test_bad_serve_input_is_one_line_and_exit_2(tmp_path, capsys, override, mess
 
 
 def test_without_viser_is_one_line_and_exit_2(tmp_path, capsys, monkeypatch):
-    from parkour.play import main
+    from parkour.play import main  # here, not at the top: importing it sets MUJOCO_GL=egl for the whole test process
 
     monkeypatch.setitem(sys.modules, "viser", None)                     # `import viser` raises ImportError
     rc = main([f"checkpoint={GENERALIST}", f"hydra.run.dir={tmp_path / 'run'}"])
