@@ -111,7 +111,7 @@ def fitness_section(summary: dict) -> list[str]:
     return lines + [""]
 
 
-def _hms(s) -> str:
+def hms(s) -> str:
     if s is None:
         return "—"
     s = float(s)
@@ -235,13 +235,13 @@ def render_markdown(summary: dict) -> str:
         lines.append(f"| {r} | {tr['trial']} | {tr['source']} | " + " | ".join(f"{v:.3f}" for v in tr["xi"]) +
                      f" | {tr['fitness']:.4g} | {_num(tr.get('stderr'), '.3g')} | "
                      f"{_num(_eval(tr, 'obstacles_cleared'), '.2f')} | {_pct(_eval(tr, 'fall_rate'))} | "
-                     f"{tr.get('iterations') or 0} | {_hms(tr.get('finetune_s'))} | {_hms(tr.get('evaluate_s'))} |")
+                     f"{tr.get('iterations') or 0} | {hms(tr.get('finetune_s'))} | {hms(tr.get('evaluate_s'))} |")
     total = t["finetune_s"] + t["evaluate_s"] + t["bo_s"]
     lines += ["", "## Wall time", "", "| part | time | share |", "|---|---|---|"]
     for key, label in (("finetune_s", "fine-tune"), ("evaluate_s", "evaluate"), ("bo_s", "BO (GP fit + qLogNEI)")):
         share = f"{100 * t[key] / total:.1f} %" if total > 0 else "—"
-        lines.append(f"| {label} | {_hms(t[key])} | {share} |")
-    lines += [f"| sum | {_hms(total)} | |", f"| elapsed, first to last record line | {_hms(t['elapsed_s'])} | |", ""]
+        lines.append(f"| {label} | {hms(t[key])} | {share} |")
+    lines += [f"| sum | {hms(total)} | |", f"| elapsed, first to last record line | {hms(t['elapsed_s'])} | |", ""]
     if summary["failed"]:
         lines += ["## Failed trials", ""]
         for tr in summary["failed"]:

@@ -24,6 +24,7 @@ def _run(run_dir: Path, method: str, fitness: list[float], own_xi: list[list[flo
             rec.append({"type": "pending", "trial": i, "attempt": 0, "source": src, "xi": xi, "bo_s": 1.0})
             rec.append({"type": "trial", "trial": i, "attempt": 0, "source": src, "xi": xi, "status": "done",
                         "fitness": f, "stderr": 0.5, "finetune_s": 30.0 if method == "ours" else 0.0,
+                        "iterations": 100 if method == "ours" else 0,
                         "evaluate_s": 5.0, "wall_s": 35.0, "eval": {"obstacles_cleared": 2.0 + f / 10,
                                                                     "fall_rate": 0.5}})
     return run_dir

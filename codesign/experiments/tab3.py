@@ -14,34 +14,28 @@ Each RUN_DIR is a ``codesign.run`` record (``trials.jsonl`` + ``config.yaml``). 
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
 import numpy as np
 from omegaconf import OmegaConf
 
 from codesign.experiments.common import load_settings
+from codesign.experiments.stats import mean_stderr
 from codesign.record import load_run
-from codesign.report import _hms, summarize
+from codesign.report import hms, summarize
 from envs.errors import UserError
-
-
-def _fine_tune(run_dir: Path, method: str) -> str:
-    """The per-candidate fine-tune the run's config asked for, e.g. '2048 x 100'; '—' for evaluation-only methods."""
-    cfg_path = run_dir / "config.yaml"
-    if method not in ("ours", "scratch") or not cfg_path.exists():
-        return "—"
-    cfg = OmegaConf.load(cfg_path)
-    return f"{cfg.env.num_envs} robots x {cfg.runner.max_iterations} it"
 
 
 def load(run_dir: Path) -> dict:
     meta, events = load_run(run_dir)
     s = summarize(meta, events)
     cfg_path = run_dir / "config.yaml"
-    budget = OmegaConf.load(cfg_path).codesign.n_trials if cfg_path.exists() else None
+    cfg = OmegaConf.load(cfg_path) if cfg_path.exists() else None
+    # a method fine-tunes when its trials did: evaluation-only methods record 0 iterations
+    fine_tunes = any(int(t.get("iterations") or 0) > 0 for t in s["done"])
+    fine_tune = f"{cfg.env.num_envs} robots x {cfg.runner.max_iterations} it" if cfg is not None and fine_tunes else "—"
     return {"dir": run_dir, "task": meta.get("task"), "method": meta.get("method"), "summary": s,
-            "budget": budget, "fine_tune": _fine_tune(run_dir, meta.get("method"))}
+            "budget": cfg.codesign.n_trials if cfg is not None else None, "fine_tune": fine_tune}
 
 
 def _xi(x) -> str:
@@ -56,8 +50,8 @@ def row(run: dict) -> str:
     cleared = f"{ev['obstacles_cleared']:.2f}, {100 * ev['fall_rate']:.0f} %" if "obstacles_cleared" in ev else "—"
     budget = f" of {run['budget']}" if run["budget"] else ""
     return (f"| {run['task']} | {run['method']} | {run['fine_tune']} | {len(s['done'])}{budget} | "
-            f"{_xi(b['xi']) if b else '—'} | {best} | {cleared} | {_hms(t['elapsed_s'])} | "
-            f"{_hms(t['finetune_s'])} / {_hms(t['evaluate_s'])} / {_hms(t['bo_s'])} |")
+            f"{_xi(b['xi']) if b else '—'} | {best} | {cleared} | {hms(t['elapsed_s'])} | "
+            f"{hms(t['finetune_s'])} / {hms(t['evaluate_s'])} / {hms(t['bo_s'])} |")
 
 
 def paired(a: dict, b: dict, decimals: int) -> dict | None:
@@ -67,9 +61,8 @@ def paired(a: dict, b: dict, decimals: int) -> dict | None:
     diffs = [t["fitness"] - fb[key(t)] for t in a["summary"]["done"] if key(t) in fb]
     if not diffs:
         return None
-    d = np.asarray(diffs)
-    se = float(d.std(ddof=1) / math.sqrt(len(d))) if len(d) > 1 else float("nan")
-    return {"n": len(d), "mean": float(d.mean()), "se": se, "min": float(d.min()), "max": float(d.max())}
+    mean, se = mean_stderr(diffs)
+    return {"n": len(diffs), "mean": mean, "se": se, "min": min(diffs), "max": max(diffs)}
 
 
 def render(runs: list[dict], decimals: int) -> str:
