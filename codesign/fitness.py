@@ -37,9 +37,8 @@ from codesign.paths import REPO_ROOT, given_checkpoint
 from envs import warp_runtime
 from envs.errors import TrialError, UserError
 from parkour import api, jobs
-from parkour.course import course_config, describe, reward_source
+from parkour.course import describe, reward_source
 from parkour.job_config import seed_everything, validate_job_config, with_xi
-
 
 
 @dataclass(frozen=True)
@@ -152,7 +151,7 @@ class EnvCache:
         if role not in self._envs:
             seed_everything(int(cfg.seed))  # as parkour.api does before its own build: same robots, same DR draws
             built = with_xi(cfg, xi)
-            env = jobs.build_env(course_config(built) if role == "evaluate" else built)  # as api.evaluate builds it
+            env = jobs.build_evaluation_env(built) if role == "evaluate" else jobs.build_env(built)
             self._envs[role] = (env, env.snapshot())
         env, snap = self._envs[role]
         env.restore(snap)

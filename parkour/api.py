@@ -19,7 +19,6 @@ from envs.config import compose
 from envs.errors import UserError
 from parkour import distributed, jobs
 from parkour.checkpoints import precheck_algo, read_checkpoint
-from parkour.course import course_config
 from parkour.job_config import configure_torch, seed_everything, validate_morphology, with_xi
 from parkour.runner import inference_policy
 from parkour.temporal_dr import TemporalDR
@@ -140,7 +139,7 @@ def _stats_summary(stats: dict, n: int) -> dict:
 def evaluate(cfg: DictConfig, xi, checkpoint: str, out_json: Path | None = None, env=None, make_policy=None) -> dict:
     """The paper's fitness (eq. 4): cfg.env.num_envs robots of morphology ``xi`` run one full episode each with the
     deterministic (mean) action of ``checkpoint``'s actor, on the task's fitness course where cfg.evaluate.course
-    (parkour/course.py; ``env``: an existing ParkourEnv to reuse, built by the caller with course_config).  Returns (and
+    (parkour/course.py; ``env``: an existing ParkourEnv to reuse, built with jobs.build_evaluation_env). Returns (and
     writes to out_json, refused if the mean return is not finite: jobs.write_eval_json) dict(mean_return, stderr,
     goals_reached, falls, episodes, farthest_gap, highest_platform, per_type, ...).
 
@@ -157,7 +156,7 @@ def evaluate(cfg: DictConfig, xi, checkpoint: str, out_json: Path | None = None,
         precheck_algo(ckpt, checkpoint, cfg)
     configure_torch(cfg)
     seed_everything(int(cfg.seed))
-    env = jobs.build_env(course_config(cfg)) if env is None else _reuse(env, xi_arr)
+    env = jobs.build_evaluation_env(cfg) if env is None else _reuse(env, xi_arr)
     policy = inference_policy(env, cfg, ckpt, checkpoint) if make_policy is None else make_policy(env)
     observe = getattr(policy, "observe", None)
 

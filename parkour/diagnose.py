@@ -22,7 +22,6 @@ from envs.config import compose
 from envs.errors import UserError, one_line
 from parkour import api, jobs
 from parkour.checkpoints import precheck_algo, read_checkpoint
-from parkour.course import course_config
 from parkour.fileio import atomic_write_json
 from parkour.job_config import configure_torch, seed_everything, validate_job_config, validate_morphology
 from parkour.runner import inference_policy
@@ -151,7 +150,7 @@ def diagnose(cfg, checkpoint: str) -> dict:
     xi = validate_morphology(cfg, required=True)
     configure_torch(cfg)
     seed_everything(int(cfg.seed))
-    env = jobs.build_env(course_config(cfg))  # evaluate.course=true: the fitness course's tiles
+    env = jobs.build_evaluation_env(cfg)
     tile_type = env.tile_type.cpu().numpy()
     types = OmegaConf.to_container(cfg.diagnose.types) if cfg.diagnose.types is not None else None
     lv, col = place(tile_type, env.num_envs, mode, int(cfg.diagnose.level), types, ckpt.get("env_state"),

@@ -26,6 +26,7 @@ from envs import warp_runtime
 from envs.errors import UserError, one_line
 from parkour.checkpoints import (adopt_checkpoint_layout, check_compatible, list_checkpoints, precheck_algo,
                                  read_checkpoint)
+from parkour.course import course_config
 from parkour.distributed import is_main_process
 from parkour.fileio import atomic_write_json
 from parkour.job_config import configure_torch, seed_everything
@@ -40,6 +41,12 @@ def build_env(cfg: DictConfig):
     warp_runtime.configure_from(cfg)  # kernel cache and Warp's output, before the first simulator of the process
     with warp_runtime.first_build_lock():  # processes starting together on a cold cache compile once
         return ParkourEnv(cfg, cfg.device)
+
+
+def build_evaluation_env(cfg: DictConfig):
+    """The env an evaluation runs in: the task's fitness course where evaluate.course (parkour/course.py), else the
+    training tiles. Every evaluating job builds its env here, so all of them measure on the same course."""
+    return build_env(course_config(cfg))
 
 
 def env_xi(env) -> np.ndarray | None:

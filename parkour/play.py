@@ -37,7 +37,6 @@ from envs.errors import UserError, one_line
 from envs.morphology import validate_xi_batch
 from parkour import jobs
 from parkour.checkpoints import precheck_algo, read_checkpoint
-from parkour.course import course_config
 from parkour.interrupts import sigterm_as_interrupt
 from parkour.job_config import configure_torch, seed_everything, validate_job_config, with_xi
 from parkour.runner import inference_policy
@@ -132,7 +131,7 @@ def record(cfg, web_dir: Path | None = None) -> dict:
     cfg.env.num_envs = len(xis)
     configure_torch(cfg)
     seed_everything(int(cfg.seed))
-    env = jobs.build_env(course_config(cfg))  # evaluate.course: the fitness course's tiles (default: the training ones)
+    env = jobs.build_evaluation_env(cfg)
     env.set_morphology(xis)
     n = len(xis)
     obs = env.load_curriculum_state({"terrain_levels": torch.full((n,), lv), "terrain_cols": torch.full((n,), col)})

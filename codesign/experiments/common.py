@@ -21,7 +21,6 @@ from envs.errors import UserError
 from envs.morphology import sample_xi as draw
 from parkour import api, jobs
 from parkour.checkpoints import read_checkpoint
-from parkour.course import course_config
 from parkour.fileio import atomic_write_json
 from parkour.job_config import check_values, with_xi
 
@@ -65,7 +64,7 @@ def config_for(job: str, overrides: list[str], checkpoint: str | None = None):
 def build_env(cfg, xi):
     """An evaluation env for cfg (the task's fitness course where evaluate.course, as parkour.api.evaluate builds
     its own) with every robot of morphology xi (later evaluations set their own ξ in place)."""
-    return jobs.build_env(course_config(with_xi(cfg, xi)))
+    return jobs.build_evaluation_env(with_xi(cfg, xi))
 
 
 class EnvSnapshot:
