@@ -21,7 +21,7 @@ from pathlib import Path
 import torch
 
 from codesign.record import load_run
-from codesign.report import separation, summarize
+from codesign.report import DISTINCT_SE, summarize, top_two_separation
 from codesign.run import run_codesign
 from envs.config import compose
 from envs.errors import UserError
@@ -67,11 +67,10 @@ def shipped_checkpoint(default, learner_class: str | None = None) -> tuple[str, 
 def verdict(run_dir: Path) -> str:
     """One sentence on what the demo's ranking shows: whether its best two designs differ beyond the noise of
     evaluations this small (the report's fitness section says more)."""
-    ranked = summarize(*load_run(run_dir))["ranked"]
-    z = separation(ranked[0], ranked[1]) if len(ranked) >= 2 else None
+    z = top_two_separation(summarize(*load_run(run_dir)))
     if z is None:
         return "too few finished trials to compare"
-    if z > 2:
+    if z > DISTINCT_SE:
         return f"the best design leads the second by {z:.1f} standard errors"
     return (f"the best two designs are {z:.2f} standard errors apart, within the noise of evaluations this small: "
             f"at CPU scale the demo checks the pipeline, it does not rank designs")

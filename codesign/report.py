@@ -73,6 +73,16 @@ def separation(a: dict, b: dict) -> float | None:
     return (a["fitness"] - b["fitness"]) / math.hypot(float(sa), float(sb))
 
 
+# two designs' fitness values this many standard errors of their difference apart are called different
+DISTINCT_SE = 2.0
+
+
+def top_two_separation(summary: dict) -> float | None:
+    """separation() of the two best finished trials of summarize()'s summary; None with fewer than two."""
+    ranked = summary["ranked"]
+    return separation(ranked[0], ranked[1]) if len(ranked) >= 2 else None
+
+
 def fitness_section(summary: dict) -> list[str]:
     """What the fitness measured: the course, its reward against the policy's training reward, obstacles cleared
     and falls per trial, and whether the two best designs differ beyond the evaluation noise."""
@@ -101,11 +111,12 @@ def fitness_section(summary: dict) -> list[str]:
                          "a pipeline check rather than a co-design**")
     ranked = summary["ranked"]
     if len(ranked) >= 2:
-        z = separation(ranked[0], ranked[1])
+        z = top_two_separation(summary)
         if z is None:
             lines.append("- best against second best: no standard errors recorded")
         else:
-            verdict = "beyond the evaluation noise" if z > 2 else "**within the evaluation noise** (< 2 SE)"
+            verdict = ("beyond the evaluation noise" if z > DISTINCT_SE
+                       else f"**within the evaluation noise** (< {DISTINCT_SE:g} SE)")
             lines.append(f"- best against second best: {ranked[0]['fitness'] - ranked[1]['fitness']:.3g} apart, "
                          f"{z:.2f} standard errors: {verdict}")
     return lines + [""]
