@@ -25,12 +25,12 @@ from envs.config import compose
 from envs.errors import UserError
 from parkour.fileio import atomic_write_json
 from parkour.job_config import check_values
-from parkour.runlog import progress_rows
+from parkour.runlog import progress_file, progress_rows
 
 
 def read_rows(run_dir: Path) -> list[dict]:
     """A run's progress rows so far ([] before its first iteration)."""
-    return progress_rows(run_dir) if (Path(run_dir) / "progress.jsonl").is_file() else []
+    return progress_rows(run_dir) if progress_file(run_dir) is not None else []
 
 
 def score(rows_by_run: dict, types, parked_weight: float, window: int) -> dict:

@@ -404,6 +404,8 @@ RULES: dict[str, Rule] = {
     "experiments.jump_ladder.min_attempts": Int(1),
     "experiments.jump_ladder.value_decimals": Int(0, 12),
     "experiments.tab3.xi_decimals": Int(0, 12),
+    "experiments.levels.window": Int(1),
+    "experiments.levels.at": Seq(Int(1), None),
 }
 
 # (key a, key b, the check on their values, what it requires): both keys present and valid, else skipped

@@ -8,6 +8,7 @@ tensorboard event files), the training time, every tensorboard scalar as a wide 
 from __future__ import annotations
 
 import csv
+import gzip
 import json
 import math
 from pathlib import Path
@@ -41,12 +42,25 @@ def trim_progress(run_dir: Path, last_it: int) -> int:
     return len(later)
 
 
+def progress_file(run_dir: Path) -> Path | None:
+    """run_dir's progress log: progress.jsonl as a run writes it, else progress.jsonl.gz as a shipped or archived
+    run keeps it (checkpoints/generalist, docs/records); None without either."""
+    for name in ("progress.jsonl", "progress.jsonl.gz"):
+        if (Path(run_dir) / name).is_file():
+            return Path(run_dir) / name
+    return None
+
+
 def progress_rows(run_dir: Path, metric: str | None = None) -> list[dict]:
-    """The rows of run_dir/progress.jsonl (with ``metric``: those where it is not null), one per iteration in
-    order: a resumed run may have appended an iteration twice (the last such row of an iteration wins), and a line
-    cut by a kill mid-write is skipped."""
+    """The rows of run_dir's progress log (progress_file; with ``metric``: those where it is not null), one per
+    iteration in order: a resumed run may have appended an iteration twice (the last such row of an iteration wins),
+    and a line cut by a kill mid-write is skipped."""
+    path = progress_file(run_dir)
+    if path is None:
+        raise FileNotFoundError(f"no progress.jsonl in {run_dir}")
+    text = gzip.decompress(path.read_bytes()).decode() if path.suffix == ".gz" else path.read_text()
     by_it = {}
-    for line in (Path(run_dir) / "progress.jsonl").read_text().splitlines():
+    for line in text.splitlines():
         if not line.strip():
             continue
         try:
@@ -56,6 +70,13 @@ def progress_rows(run_dir: Path, metric: str | None = None) -> list[dict]:
         if "it" in row and (metric is None or row.get(metric) is not None):
             by_it[int(row["it"])] = row
     return [by_it[i] for i in sorted(by_it)]
+
+
+def window_mean(rows: list[dict], key: str, upto: int, window: int) -> float:
+    """Mean of ``key`` over the progress rows of iterations upto-window < it <= upto (the last ``window`` up to
+    ``upto``), its null values skipped; nan if none is left."""
+    v = [float(r[key]) for r in rows if upto - window < int(r["it"]) <= upto and r.get(key) is not None]
+    return sum(v) / len(v) if v else math.nan
 
 
 def read_progress(run_dir: Path, metric: str) -> tuple[np.ndarray, np.ndarray]:
@@ -68,8 +89,8 @@ def read_progress(run_dir: Path, metric: str) -> tuple[np.ndarray, np.ndarray]:
 
 def training_seconds(run_dir: Path) -> float:
     """Collection + learning time summed over the iterations of progress.jsonl (paper Sec. III-B compares the DR
-    methods' training times); nan without progress.jsonl."""
-    if not (Path(run_dir) / "progress.jsonl").is_file():
+    methods' training times); nan without a progress log."""
+    if progress_file(run_dir) is None:
         return math.nan
     return float(sum(float(r.get("collect_s") or 0.0) + float(r.get("learn_s") or 0.0)
                      for r in progress_rows(run_dir)))
@@ -96,9 +117,9 @@ def read_curve(run_dir: Path, metric: str, tag: str) -> tuple[np.ndarray, np.nda
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise SystemExit(f"error: run dir not found: {run_dir}")
-    if (run_dir / "progress.jsonl").is_file():
+    if progress_file(run_dir) is not None:
         its, v = read_progress(run_dir, metric)
-        return its, v, "progress.jsonl"
+        return its, v, progress_file(run_dir).name
     if not list(run_dir.glob("events.out.tfevents.*")):
         raise SystemExit(f"error: {run_dir} has neither progress.jsonl nor tensorboard event files")
     its, v = read_tensorboard(run_dir, tag)
