@@ -102,7 +102,7 @@ def card(cfg: dict, it: int, stats: dict, device_name: str, sections: list[str],
             ("robots × steps", f"{e['num_envs']} × {r['num_steps_per_env']} per iteration"),
             ("networks", f"actor {a['actor']['hidden_dims']}, critic {a['critic']['hidden_dims']}"),
             ("ξ range", f"{cfg['morphology']['bounds']}"),
-            ("iteration", f"{it} (of max_iterations {r['max_iterations']})"),
+            ("iteration", f"{it} (iterations 0–{it} trained, of max_iterations {r['max_iterations']})"),
             ("training time", f"{stats['training_s']:.0f} s collection + learning on {device_name}"),
             ("final reward", f"{stats['final_mean_reward']:.3f} mean episode return (last 50 logged iterations), "
                              f"episode length {stats['final_mean_episode_length']:.0f} steps"),

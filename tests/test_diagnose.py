@@ -113,3 +113,6 @@ def test_diagnose_reports_every_tile_type_of_the_shipped_generalist(tmp_path):
     saved = torch.load(GENERALIST, map_location="cpu", weights_only=False)["env_state"]["terrain_levels"]
     assert sum(v["robots"] for v in cur.values()) == len(saved)
     assert "training curriculum" in r.stdout and "platform" in r.stdout
+    # the shipped policy does parkour: its training left no obstacle type behind (a generalist that parks at every
+    # platform has its platform robots at level 0)
+    assert all(cur[t]["mean_level"] >= 6.0 for t in ("gap", "platform", "hurdle", "step")), cur
