@@ -11,9 +11,11 @@ import math
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf, open_dict
 
+from envs import morphology as morph
 from envs import terrain as T
 from envs.config import compose
 from envs.errors import UserError
@@ -136,6 +138,39 @@ def _stats_summary(stats: dict, n: int) -> dict:
     return out
 
 
+def _episodes(env, policy, cfg: DictConfig, label: str, t0: float) -> tuple[dict, int]:
+    """One deterministic episode per robot of env (the first each finishes counts): the env's episode stats
+    (reduce="first") and the steps taken; a progress line every evaluate.progress_s seconds, named by ``label``."""
+    observe = getattr(policy, "observe", None)
+    n = env.num_envs
+    ev = cfg.evaluate
+    max_steps = int(ev.max_steps or env.max_episode_length + 1)
+    obs = env.reset()
+    env.reset_eval_stats()
+    progress_s = float(ev.progress_s)              # a 1000-step episode of many robots takes minutes on CPU
+    last_print = time.perf_counter()
+    steps = 0
+    with torch.inference_mode():
+        while steps < max_steps:
+            obs, rew, dones, _ = env.step(policy(obs))
+            if observe is not None:
+                observe(rew, dones)
+            steps += 1
+            done = env.episode_stats()["episodes"] > 0
+            if bool(done.all()):
+                break
+            if progress_s and time.perf_counter() - last_print >= progress_s:
+                last_print = time.perf_counter()
+                print(f"[evaluate] {label} step {steps}/{max_steps}: {int(done.sum())}/{n} episodes done "
+                      f"({last_print - t0:.0f} s)", flush=True)
+    stats = env.episode_stats(reduce="first")
+    finished = stats["episodes"] > 0
+    if not bool(finished.all()):
+        raise UserError(f"evaluation: {int((~finished).sum())} of {n} robots did not finish an episode in "
+                        f"{max_steps} steps (raise evaluate.max_steps)")
+    return stats, steps
+
+
 def evaluate(cfg: DictConfig, xi, checkpoint: str, out_json: Path | None = None, env=None, make_policy=None) -> dict:
     """The paper's fitness (eq. 4): cfg.env.num_envs robots of morphology ``xi`` run one full episode each with the
     deterministic (mean) action of ``checkpoint``'s actor, on the task's fitness course where cfg.evaluate.course
@@ -158,34 +193,9 @@ def evaluate(cfg: DictConfig, xi, checkpoint: str, out_json: Path | None = None,
     seed_everything(int(cfg.seed))
     env = jobs.build_evaluation_env(cfg) if env is None else _reuse(env, xi_arr)
     policy = inference_policy(env, cfg, ckpt, checkpoint) if make_policy is None else make_policy(env)
-    observe = getattr(policy, "observe", None)
-
+    label = f"ξ={[round(float(v), 3) for v in xi_arr]}"
+    stats, steps = _episodes(env, policy, cfg, label, t0)
     n = env.num_envs
-    ev = cfg.evaluate
-    max_steps = int(ev.max_steps or env.max_episode_length + 1)
-    obs = env.reset()
-    env.reset_eval_stats()
-    progress_s = float(ev.progress_s)              # a 1000-step episode of many robots takes minutes on CPU
-    last_print = time.perf_counter()
-    steps = 0
-    with torch.inference_mode():
-        while steps < max_steps:
-            obs, rew, dones, _ = env.step(policy(obs))
-            if observe is not None:
-                observe(rew, dones)
-            steps += 1
-            done = env.episode_stats()["episodes"] > 0
-            if bool(done.all()):
-                break
-            if progress_s and time.perf_counter() - last_print >= progress_s:
-                last_print = time.perf_counter()
-                print(f"[evaluate] ξ={[round(float(v), 3) for v in xi_arr]} step {steps}/{max_steps}: "
-                      f"{int(done.sum())}/{n} episodes done ({last_print - t0:.0f} s)", flush=True)
-    stats = env.episode_stats(reduce="first")
-    finished = stats["episodes"] > 0
-    if not bool(finished.all()):
-        raise UserError(f"evaluation: {int((~finished).sum())} of {n} robots did not finish an episode in "
-                        f"{max_steps} steps (raise evaluate.max_steps)")
     out = _stats_summary(stats, n)
     out["per_type"] = per_type(stats, env)
     out.update({
@@ -201,3 +211,40 @@ def evaluate(cfg: DictConfig, xi, checkpoint: str, out_json: Path | None = None,
     if out_json is not None:
         jobs.write_eval_json(out_json, out)  # as the evaluate CLI: only a finite result is written
     return out
+
+
+def evaluate_many(cfg: DictConfig, xis, checkpoint: str, robots_per_xi: int | None = None) -> dict:
+    """The fitness of many morphologies in one simulation: ``robots_per_xi`` robots of each row of ``xis`` (M, 4),
+    one deterministic episode each, as :func:`evaluate` runs them for one ξ. Robot j has ξ_{j // k} and the course
+    puts it on level j % rows, so with k = the terrain's rows (the default) every ξ runs each level once; on a
+    task of one tile type (long_jump, high_jump) every ξ thus meets the same obstacles. One build and one episode
+    instead of M: what makes a 100-morphology comparison affordable on a CPU. Returns dict(fitness, stderr,
+    fall_rate, goals_reached, obstacles_cleared: one value per ξ; levels: the course level of each of its robots;
+    robot_xi: the legs each robot had, read back from the simulation; robots_per_xi, num_envs, steps, wall_s)."""
+    t0 = time.perf_counter()
+    cfg = with_xi(_job_cfg(cfg, "evaluate"), None)
+    xis = morph.validate_xi_batch(xis, cfg.morphology.bounds)
+    k = int(robots_per_xi or cfg.env.terrain.num_rows)
+    if k < 2:
+        raise UserError(f"robots_per_xi={k}: a standard error needs at least two robots per ξ")
+    if not checkpoint:
+        raise UserError("evaluate needs checkpoint=PATH")
+    ckpt = read_checkpoint(checkpoint)
+    precheck_algo(ckpt, checkpoint, cfg)
+    with open_dict(cfg):
+        cfg.env.num_envs = len(xis) * k
+    configure_torch(cfg)
+    seed_everything(int(cfg.seed))
+    env = jobs.build_evaluation_env(cfg)
+    env.set_morphology(np.repeat(xis, k, axis=0))
+    policy = inference_policy(env, cfg, ckpt, checkpoint)
+    stats, steps = _episodes(env, policy, cfg, f"{len(xis)} ξ x {k} robots", t0)
+    per_xi = lambda key: stats[key].double().cpu().numpy().reshape(len(xis), k)  # noqa: E731
+    ret = per_xi("return")
+    return {"fitness": ret.mean(1).tolist(), "stderr": (ret.std(1, ddof=1) / math.sqrt(k)).tolist(),
+            "fall_rate": (per_xi("fell") > 0.5).mean(1).tolist(),
+            "goals_reached": per_xi("goals_reached").mean(1).tolist(),
+            "obstacles_cleared": per_xi("obstacles_cleared").mean(1).tolist(),
+            "levels": per_xi("level").astype(int).tolist(), "robot_xi": jobs.env_xi(env).tolist(),
+            "robots_per_xi": k, "num_envs": len(xis) * k, "checkpoint": str(checkpoint), "task": str(cfg.task.name),
+            "seed": int(cfg.seed), "steps": steps, "wall_s": time.perf_counter() - t0}

@@ -397,6 +397,7 @@ RULES: dict[str, Rule] = {
     "experiments.curves.converge_window": Int(1),
     "experiments.dr_comparison.num_morphologies": Int(1),
     "experiments.dr_comparison.xi_seed": SEED,
+    "experiments.dr_comparison.robots_per_xi": Opt(Int(2), "one evaluation per ξ"),
     "experiments.dr_comparison.alpha": Num(0, 1, lo_open=True, hi_open=True),
     "experiments.jump_ladder.default_xi": XI,
     "experiments.jump_ladder.attempts": Int(1),

@@ -17,6 +17,7 @@ from codesign.experiments import curves, dr_comparison, jump_ladder
 from codesign.experiments import common as C
 from codesign.experiments import stats as S
 from envs import terrain as T
+from envs.errors import UserError
 from parkour import api
 from parkour.checkpoints import list_checkpoints
 from parkour.course import course_config
@@ -141,7 +142,8 @@ def test_dr_summary_and_table_on_synthetic_fitness():
     assert "welch_p" not in summ["spatial"]
     meta = {"num_envs": 256, "task": "parkour", "num_morphologies": 100, "bounds": [0.6, 1.4], "xi_seed": 0,
             "alpha": 0.05}
-    md = dr_comparison.markdown_table(labels, summ, meta)
+    md = dr_comparison.markdown_table(labels, summ, meta, "Table II")
+    assert md.startswith("**Table II**")
     m, se = S.mean_stderr(fit["spatial"])
     assert f"| Mean value ± SE | {m:.2f} ± {se:.2f} |" in md
     assert C.fmt_p(summ["none"]["welch_p"]) in md and "| morphologies | 100 | 100 | 100 |" in md
@@ -256,6 +258,34 @@ def test_dr_comparison_real_run_is_paired_and_resumable(smoke_policies, tmp_path
     assert again["fitness"] == res["fitness"]
     with pytest.raises(SystemExit, match="another --out-dir"):
         dr_comparison.run(cks, 2, SMOKE + ["env.num_envs=2"], out, 0, settings, log=lambda *_: None)
+
+
+def test_many_morphologies_in_one_simulation(smoke_policies, tmp_path):
+    """evaluate_many: robot j has ξ_{j // k} on course level j % rows, so with k = rows every ξ runs every level;
+    dr_comparison's batched mode keeps one record per ξ and refuses to mix with one-evaluation-per-ξ results."""
+    _, p1 = smoke_policies
+    cfg = api.load_config("evaluate", SMOKE)
+    rows = int(cfg.env.terrain.num_rows)
+    xis = [[0.6, 0.6, 0.6, 0.6], [1.0, 1.0, 1.0, 1.0], [1.4, 1.4, 1.4, 1.4]]
+    ev = api.evaluate_many(cfg, xis, str(p1))
+    assert ev["robots_per_xi"] == rows and ev["num_envs"] == 3 * rows
+    assert ev["levels"] == [list(range(rows))] * 3
+    assert len(ev["fitness"]) == 3 and np.all(np.isfinite(ev["fitness"])) and np.all(np.isfinite(ev["stderr"]))
+    assert np.allclose(ev["robot_xi"], np.repeat(xis, rows, axis=0))  # the simulated legs, robot by robot
+    with pytest.raises(UserError, match="two robots"):
+        api.evaluate_many(cfg, xis, str(p1), robots_per_xi=1)
+
+    settings = C.load_settings("dr_comparison")
+    cks = [("a", str(p1)), ("b", str(smoke_policies[0]))]
+    out = tmp_path / "batched"
+    res = dr_comparison.run(cks, 3, SMOKE, out, 0, settings, log=lambda *_: None, robots_per_xi=2)
+    lines = [json.loads(x) for x in (out / "evals.jsonl").read_text().splitlines()]
+    assert len(lines) == 6 and all(r["episodes"] == 2 for r in lines)
+    assert np.all(np.isfinite(res["fitness"]["a"])) and "welch_p" in res["summary"]["b"]
+    again = dr_comparison.run(cks, 3, SMOKE, out, 0, settings, log=lambda *_: None, robots_per_xi=2)
+    assert all(t["evaluated"] == 0 for t in again["timing"].values()) and again["fitness"] == res["fitness"]
+    with pytest.raises(SystemExit, match="another --out-dir"):
+        dr_comparison.run(cks, 3, SMOKE, out, 0, settings, log=lambda *_: None)
 
 
 def test_jump_ladder_real_run_reads_the_terrain_ladder(smoke_policies, tmp_path):

@@ -4,7 +4,9 @@ The paper's Table II: every policy is evaluated with the project's fitness (park
 one deterministic episode each, mean undiscounted return) on the same ``--num-morphologies`` random morphologies
 ξ ~ U(morphology.bounds)^4 (seeded). Reported per policy: mean ± standard error of the per-morphology fitness; the
 first policy is compared with each other one by Welch's t-test (scipy.stats.ttest_ind, equal_var=False, as the
-brief asks) and, because every policy sees the same ξ_i, by a paired t-test too.
+brief asks) and, because every policy sees the same ξ_i, by a paired t-test too. ``--robots-per-xi K`` runs all
+morphologies of a policy in one simulation instead (parkour.api.evaluate_many: K robots per ξ, K = the terrain's
+rows puts each ξ once on every level), one build and one episode per policy where the default takes one per ξ.
 
 Written to --out-dir: table.md, per_morphology.csv, results.json, and evals.jsonl (one line per evaluation): a
 rerun with the same out dir, checkpoints, morphologies and overrides skips the evaluations already there, so a
@@ -48,7 +50,7 @@ def _check_meta(out_dir: Path, meta: dict) -> None:
     p = out_dir / "meta.json"
     if p.is_file():
         old = json.loads(p.read_text())
-        for key in ("overrides", "bounds", "num_envs", "task"):
+        for key in ("overrides", "bounds", "num_envs", "task", "robots_per_xi"):
             if old.get(key) != meta.get(key):
                 raise SystemExit(f"error: {out_dir} holds a comparison with {key}={old.get(key)!r}, this one has "
                                  f"{meta.get(key)!r}: pass another --out-dir")
@@ -70,7 +72,7 @@ def summarize(labels: list[str], fitness: dict[str, np.ndarray]) -> dict:
     return out
 
 
-def markdown_table(labels: list[str], summary: dict, meta: dict) -> str:
+def markdown_table(labels: list[str], summary: dict, meta: dict, title: str) -> str:
     ref = labels[0]
     head = "| | " + " | ".join(labels) + " |\n|---|" + "---|" * len(labels) + "\n"
     cells = lambda f: " | ".join(f(summary[lab], lab) for lab in labels)  # noqa: E731
@@ -85,11 +87,27 @@ def markdown_table(labels: list[str], summary: dict, meta: dict) -> str:
     note = (f"\nFitness = mean undiscounted return of {meta['num_envs']} robots per ξ (task={meta['task']}), "
             f"{meta['num_morphologies']} morphologies ξ ~ U{tuple(meta['bounds'])}^4 (seed {meta['xi_seed']}); "
             f"two-sided tests, α = {meta['alpha']}.\n")
-    return "**Comparison of domain randomization methods** (paper Table II)\n\n" + head + body + note
+    return f"**{title}**\n\n" + head + body + note
+
+
+def _record(lab, ck, j, xi, ev: dict) -> dict:
+    return {"label": lab, "checkpoint": str(ck), "index": j, "xi": [float(v) for v in xi],
+            **{k: ev[k] for k in ("mean_return", "stderr", "goals_reached", "goal_fraction", "fall_rate",
+                                  "mean_episode_length", "episodes", "wall_s") if k in ev}}
+
+
+def _batched(cfg, xis, ck, robots_per_xi: int) -> list[dict]:
+    """Every ξ of one policy in one simulation (parkour.api.evaluate_many): one record per ξ."""
+    ev = api.evaluate_many(cfg, xis, ck, robots_per_xi)
+    return [{"mean_return": ev["fitness"][j], "stderr": ev["stderr"][j], "goals_reached": ev["goals_reached"][j],
+             "fall_rate": ev["fall_rate"][j], "episodes": ev["robots_per_xi"], "wall_s": ev["wall_s"] / len(xis)}
+            for j in range(len(xis))]
 
 
 def run(checkpoints: list[tuple[str, str]], num_morphologies: int, overrides: list[str], out_dir: Path,
-        xi_seed: int, settings: dict, log=print) -> dict:
+        xi_seed: int, settings: dict, log=print, robots_per_xi: int | None = None, title: str | None = None) -> dict:
+    """robots_per_xi None: one evaluation of env.num_envs robots per ξ (api.evaluate); K: every ξ of a policy in
+    one simulation, K robots each (api.evaluate_many)."""
     out_dir = Path(out_dir)
     job = settings["job"]
     ov = list(settings["overrides"] or []) + list(overrides)
@@ -97,7 +115,9 @@ def run(checkpoints: list[tuple[str, str]], num_morphologies: int, overrides: li
     base = cfgs[checkpoints[0][0]]
     bounds = [float(v) for v in base.morphology.bounds]
     xis = C.sample_xi(num_morphologies, bounds, xi_seed)
-    meta = {"overrides": ov, "bounds": bounds, "num_envs": int(base.env.num_envs), "task": str(base.task.name),
+    per_xi = int(base.env.num_envs) if robots_per_xi is None else int(robots_per_xi)
+    meta = {"overrides": ov, "bounds": bounds, "num_envs": per_xi, "task": str(base.task.name),
+            "robots_per_xi": robots_per_xi,
             "num_morphologies": int(num_morphologies), "xi_seed": int(xi_seed),
             "alpha": float(settings["alpha"]), "checkpoints": dict(checkpoints), "xi": xis.tolist()}
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -111,6 +131,16 @@ def run(checkpoints: list[tuple[str, str]], num_morphologies: int, overrides: li
     timing = {}
     for lab, ck in checkpoints:
         t0, n_new = time.perf_counter(), 0
+        todo = [j for j, xi in enumerate(xis) if _identity(lab, ck, j, xi) not in done]
+        if robots_per_xi is not None and todo:
+            with open(evals_path, "a") as f:
+                for j, ev in enumerate(_batched(cfgs[lab], xis, ck, robots_per_xi)):
+                    rec = _record(lab, ck, j, xis[j], ev)
+                    f.write(json.dumps(C.jsonable(rec)) + "\n")
+                    done[_identity(lab, ck, j, xis[j])] = rec
+            n_new = len(xis)
+            log(f"[dr_comparison] {lab}: {len(xis)} ξ x {robots_per_xi} robots in one simulation, mean fitness "
+                f"{np.mean([done[_identity(lab, ck, j, x)]['mean_return'] for j, x in enumerate(xis)]):.3f}")
         for j, xi in enumerate(xis):
             key = _identity(lab, ck, j, xi)
             if key not in done:
@@ -119,9 +149,7 @@ def run(checkpoints: list[tuple[str, str]], num_morphologies: int, overrides: li
                     snap = C.EnvSnapshot(env)
                 snap.restore(env)
                 ev = api.evaluate(cfgs[lab], xi, ck, env=env)
-                rec = {"label": lab, "checkpoint": str(ck), "index": j, "xi": [float(v) for v in xi],
-                       **{k: ev[k] for k in ("mean_return", "stderr", "goals_reached", "goal_fraction",
-                                             "fall_rate", "mean_episode_length", "episodes", "wall_s")}}
+                rec = _record(lab, ck, j, xi, ev)
                 with open(evals_path, "a") as f:
                     f.write(json.dumps(C.jsonable(rec)) + "\n")
                 done[key] = rec
@@ -134,7 +162,7 @@ def run(checkpoints: list[tuple[str, str]], num_morphologies: int, overrides: li
 
     labels = [lab for lab, _ in checkpoints]
     summary = summarize(labels, fitness)
-    table = markdown_table(labels, summary, meta)
+    table = markdown_table(labels, summary, meta, title or settings["title"])
     (out_dir / "table.md").write_text(table)
     header = ["index", "xi_front_thigh", "xi_front_shank", "xi_hind_thigh", "xi_hind_shank"]
     for lab in labels:
@@ -164,6 +192,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--num-morphologies", type=int, default=int(settings["num_morphologies"]))
     ap.add_argument("--xi-seed", type=int, default=int(settings["xi_seed"]))
     ap.add_argument("--out-dir", type=Path, default=Path(settings["out_dir"]))
+    ap.add_argument("--robots-per-xi", type=int, default=settings["robots_per_xi"],
+                    help="every ξ of a policy in one simulation, this many robots each (default: one evaluation of "
+                         "env.num_envs robots per ξ)")
+    ap.add_argument("--title", default=settings["title"], help="the table's heading")
     ap.add_argument("overrides", nargs="*", metavar="key=value", help="Hydra overrides of conf/evaluate.yaml")
     a = ap.parse_intermixed_args(argv)
     cks = C.parse_labelled(a.checkpoint)
@@ -173,7 +205,8 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--num-morphologies must be >= 2 (a t-test needs two values per policy)")
 
     try:
-        run(cks, a.num_morphologies, C.parse_overrides(a.overrides), a.out_dir, a.xi_seed, settings)
+        run(cks, a.num_morphologies, C.parse_overrides(a.overrides), a.out_dir, a.xi_seed, settings,
+            robots_per_xi=a.robots_per_xi, title=a.title)
     except UserError as e:
         print(f"dr_comparison: error: {e}", file=sys.stderr)
         return 2
