@@ -66,7 +66,7 @@ def test_codesign_cli_end_to_end(generalist, tmp_path):
 def test_the_demo_takes_the_configured_checkpoint_not_any_newest_file(tmp_path):
     path, extra = shipped_checkpoint(compose("codesign", []).checkpoint)
     assert path == str(REPO_ROOT / "checkpoints" / "generalist" / "model.pt")
-    assert "algo=dreg" in extra and "algo.actor.hidden_dims=[512, 256, 128]" in extra  # the checkpoint's layout
+    assert "algo=normal" in extra and "algo.actor.hidden_dims=[512, 256, 128]" in extra  # the checkpoint's layout
     assert shipped_checkpoint(tmp_path / "absent.pt") is None and shipped_checkpoint(None) is None
 
 
