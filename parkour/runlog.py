@@ -117,9 +117,10 @@ def read_curve(run_dir: Path, metric: str, tag: str) -> tuple[np.ndarray, np.nda
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise SystemExit(f"error: run dir not found: {run_dir}")
-    if progress_file(run_dir) is not None:
+    log = progress_file(run_dir)
+    if log is not None:
         its, v = read_progress(run_dir, metric)
-        return its, v, progress_file(run_dir).name
+        return its, v, log.name
     if not list(run_dir.glob("events.out.tfevents.*")):
         raise SystemExit(f"error: {run_dir} has neither progress.jsonl nor tensorboard event files")
     its, v = read_tensorboard(run_dir, tag)

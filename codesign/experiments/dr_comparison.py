@@ -131,8 +131,7 @@ def run(checkpoints: list[tuple[str, str]], num_morphologies: int, overrides: li
     timing = {}
     for lab, ck in checkpoints:
         t0, n_new = time.perf_counter(), 0
-        todo = [j for j, xi in enumerate(xis) if _identity(lab, ck, j, xi) not in done]
-        if robots_per_xi is not None and todo:
+        if robots_per_xi is not None and any(_identity(lab, ck, j, xi) not in done for j, xi in enumerate(xis)):
             with open(evals_path, "a") as f:
                 for j, ev in enumerate(_batched(cfgs[lab], xis, ck, robots_per_xi)):
                     rec = _record(lab, ck, j, xis[j], ev)
