@@ -21,6 +21,21 @@ def switch_index(it: int, total_iterations: int, num_morphologies: int) -> int:
     return min(num_morphologies - 1, it * num_morphologies // max(int(total_iterations), 1))
 
 
+def schedule_warning(total_iterations: int, steps_per_iteration: int, num_morphologies: int,
+                     episode_steps: int) -> str | None:
+    """A line saying so when each morphology's share of the run is shorter than one episode: every episode is then
+    cut by a switch (a time-out), robots never reach the end of a tile and the terrain curriculum cannot promote
+    them, so the run measures the schedule, not Temporal-DR. None when each morphology gets a full episode."""
+    per = int(total_iterations) * int(steps_per_iteration) / max(int(num_morphologies), 1)
+    if per >= episode_steps:
+        return None
+    need = -(-int(num_morphologies) * int(episode_steps) // int(steps_per_iteration))
+    return (f"[temporal-dr] warning: each of the {num_morphologies} morphologies gets {per:.0f} policy steps "
+            f"({total_iterations} iterations x {steps_per_iteration} steps / {num_morphologies}), fewer than one "
+            f"{episode_steps}-step episode: every episode ends at a switch and the terrain curriculum cannot promote "
+            f"the robots; runner.max_iterations >= {need} gives each morphology a full episode")
+
+
 class TemporalDR:
     """Runner attachment: from OnPolicyRunner's iteration callback, schedules the switch to the iteration's
     morphology (ParkourEnv.schedule_morphology: in place, at the end of the next env step)."""
@@ -34,6 +49,10 @@ class TemporalDR:
     def attach(self, runner, cfg) -> None:
         self.total = int(cfg.runner.max_iterations)
         self.env = runner.env
+        note = schedule_warning(self.total, int(cfg.runner.num_steps_per_env), len(self.xis),
+                                int(self.env.max_episode_length))
+        if note:
+            print(note, flush=True)
         start = 0 if runner.current_learning_iteration is None else runner.current_learning_iteration + 1
         # The env starts on xis[0]; a resumed run starts on the morphology its iteration belongs to.
         k = switch_index(start, self.total, len(self.xis))

@@ -13,7 +13,7 @@ import pytest
 from scipy import stats as sps
 from torch.utils.tensorboard import SummaryWriter
 
-from codesign.experiments import curves, dr_comparison, jump_ladder
+from codesign.experiments import checkpoint_returns, curves, dr_comparison, jump_ladder
 from codesign.experiments import common as C
 from codesign.experiments import stats as S
 from envs import terrain as T
@@ -305,6 +305,40 @@ def test_jump_ladder_real_run_reads_the_terrain_ladder(smoke_policies, tmp_path)
     assert r["attempts"] == 4 and r["episodes"] == 4 and r["best"] in [0.0] + [g["value"] for g in r["rungs"]]
     assert "| [1.00, 1.00, 1.00, 1.00] |" in (out / "ladder.md").read_text()
     assert len(list(csv.DictReader(open(out / "rungs.csv")))) == len(r["rungs"])
+
+
+def test_checkpoint_returns_converged_at():
+    cr = checkpoint_returns
+    assert cr.converged_at([0, 50, 100, 400], [10.0, 17.0, 19.6, 20.0], 0.95) == 100   # 19.5 is 95 % of the way
+    assert cr.converged_at([100, 200], [5.0, 3.0], 0.95) == 200                          # falling curves too
+    assert cr.converged_at([7], [1.0], 0.95) == 7
+
+
+def test_checkpoint_returns_real_run(smoke_policies, tmp_path):
+    """Every checkpoint of a run on its own fixed morphology, the start as iteration 0, one env restored before each
+    evaluation (two labels of one run score the same), a rerun evaluates nothing again."""
+    p0, p1 = smoke_policies
+    run = p1.parent
+    out = tmp_path / "cr"
+    assert checkpoint_returns.main(["--run", f"a={run}", "--run", f"b={run}", "--start", f"a={p0}",
+                                    "--xi", "1", "1", "1", "1", "--pair", "a:b", "--out-dir", str(out), *SMOKE]) == 0
+    rows = list(csv.DictReader(open(out / "returns.csv")))
+    a = [r for r in rows if r["run"] == "a"]
+    b = [r for r in rows if r["run"] == "b"]
+    its = [int(r["iteration"]) for r in b]
+    assert its == sorted(its) and len(b) == len(list_checkpoints(run))
+    assert [int(r["iteration"]) for r in a] == [0] + [i for i in its if i > 0]
+    assert a[-1]["mean_return"] == b[-1]["mean_return"] and math.isfinite(float(a[-1]["mean_return"]))
+    assert "gap 0.00 %" in (out / "summary.md").read_text()
+    assert (out / "returns.png").read_bytes()[:8] == PNG_MAGIC
+    n = len((out / "evals.jsonl").read_text().splitlines())
+    assert n == len(a) + len(b)
+    assert checkpoint_returns.main(["--run", f"a={run}", "--xi", "1", "1", "1", "1", "--out-dir", str(out),
+                                    *SMOKE]) == 0
+    assert len((out / "evals.jsonl").read_text().splitlines()) == n
+    # a Spatial-DR run fixes no morphology: without --xi that is one error line, exit 2, nothing written
+    assert checkpoint_returns.main(["--run", f"a={run}", "--out-dir", str(tmp_path / "none"), *SMOKE]) == 2
+    assert not (tmp_path / "none").exists()
 
 
 def test_cli_argument_errors(tmp_path):

@@ -24,6 +24,7 @@ from envs.parkour_env import temporal_xi
 from parkour import api, cli, interrupts, jobs, ship
 from parkour.checkpoints import list_checkpoints, precheck_algo
 from parkour.job_config import resume_overrides, with_xi
+from parkour.temporal_dr import schedule_warning
 
 REPO = Path(__file__).resolve().parents[1]
 SMOKE = ["experiment=smoke"]
@@ -248,15 +249,25 @@ def test_bad_input_gives_one_line_and_leaves_run_dirs_alone(pretrained, tmp_path
     assert {p.name: p.stat().st_mtime_ns for p in run.iterdir()} == before
 
 
-def test_temporal_dr_switches_in_place(tmp_path):
+def test_temporal_dr_switches_in_place(tmp_path, capsys):
     cfg = api.load_config("pretrain", [*SMOKE, "dr=temporal", "runner.max_iterations=3"])
     out = api.pretrain(cfg, tmp_path / "tdr")
+    # 3 iterations over 81 morphologies: far less than an episode each, and the run says so before it trains
+    assert "fewer than one" in capsys.readouterr().out
     grid = temporal_xi(cfg.dr)
     assert grid.shape == (81, 4)
     # iterations 0, 1, 2 of 3 use morphologies 0, 27, 54 (each 1/81 of the run)
     assert out["temporal_dr"]["switches"] == 2
     rows = [json.loads(l) for l in (tmp_path / "tdr" / "progress.jsonl").read_text().splitlines()]
     assert [r["DR/temporal_index"] for r in rows] == [0.0, 27.0, 54.0]
+
+
+def test_temporal_dr_schedule_warning_names_the_iterations_that_give_each_morphology_an_episode():
+    # the paper's run: 6000 iterations x 24 steps / 81 = 1778 steps per morphology, more than a 1000-step episode
+    assert schedule_warning(6000, 24, 81, 1000) is None
+    note = schedule_warning(600, 24, 81, 1000)   # 178 steps each
+    assert "178 policy steps" in note and "runner.max_iterations >= 3375" in note
+    assert schedule_warning(3375, 24, 81, 1000) is None
 
 
 def test_ship_strips_the_optimizer_and_the_shipped_policy_fine_tunes(pretrained, tmp_path):

@@ -10,6 +10,7 @@ episode, the push timer keeps counting and the env's random generator advances b
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -95,6 +96,25 @@ def parse_labelled(items: list[str], what: str = "--checkpoint") -> list[tuple[s
     labels = [label for label, _ in out]
     if len(set(labels)) != len(labels):
         raise SystemExit(f"error: {what} labels must be distinct, got {labels}")
+    return out
+
+
+def parse_pairs(specs: list[str], labels: list[str]) -> list[tuple[int, int]]:
+    """--pair RUN:REFERENCE specs (labels or 0-based indices) -> [(run index, reference index)]."""
+    out = []
+    for s in specs:
+        m = re.fullmatch(r"\s*([^:]+)\s*:\s*([^:]+)\s*", s)
+        if not m:
+            raise SystemExit(f"error: --pair expects RUN:REFERENCE (labels or 0-based indices), got {s!r}")
+        idx = []
+        for tok in m.groups():
+            if tok in labels:
+                idx.append(labels.index(tok))
+            elif tok.isdigit() and int(tok) < len(labels):
+                idx.append(int(tok))
+            else:
+                raise SystemExit(f"error: --pair {s!r}: {tok!r} is neither a label ({labels}) nor a run index")
+        out.append((idx[0], idx[1]))
     return out
 
 

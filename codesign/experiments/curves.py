@@ -40,24 +40,6 @@ def summarize(labels, curves, last_k: int, frac: float, window: int, pairs, seco
     return runs, gaps
 
 
-def _pairs(specs: list[str], labels: list[str]) -> list[tuple[int, int]]:
-    out = []
-    for s in specs:
-        m = re.fullmatch(r"\s*([^:]+)\s*:\s*([^:]+)\s*", s)
-        if not m:
-            raise SystemExit(f"error: --pair expects RUN:REFERENCE (labels or 0-based indices), got {s!r}")
-        idx = []
-        for tok in m.groups():
-            if tok in labels:
-                idx.append(labels.index(tok))
-            elif tok.isdigit() and int(tok) < len(labels):
-                idx.append(int(tok))
-            else:
-                raise SystemExit(f"error: --pair {s!r}: {tok!r} is neither a label ({labels}) nor a run index")
-        out.append((idx[0], idx[1]))
-    return out
-
-
 def main(argv: list[str] | None = None) -> int:
     st = C.load_settings("curves")
     ap = argparse.ArgumentParser(prog="python -m codesign.experiments.curves", description=__doc__.split("\n\n")[1],
@@ -82,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"labels must be distinct: {labels}")
     if a.last_k < 1:
         ap.error("--last-k must be >= 1")
-    pairs = _pairs(a.pair, labels)
+    pairs = C.parse_pairs(a.pair, labels)
     curves = [read_curve(d, a.metric, a.tag) for d in a.run_dirs]
     runs, gaps = summarize(labels, curves, a.last_k, float(st["converge_frac"]), int(st["converge_window"]), pairs,
                            [training_seconds(d) for d in a.run_dirs])
