@@ -396,7 +396,7 @@ RULES: dict[str, Rule] = {
     "experiments.curves.converge_frac": Num(0, 1, lo_open=True),
     "experiments.curves.converge_window": Int(1),
     "experiments.checkpoint_returns.robots": Int(1),
-    "experiments.checkpoint_returns.converge_frac": Num(0, 1, lo_open=True),
+    "experiments.checkpoint_returns.converge_se": Num(0, None, lo_open=True),
     "experiments.dr_comparison.num_morphologies": Int(1),
     "experiments.dr_comparison.xi_seed": SEED,
     "experiments.dr_comparison.robots_per_xi": Opt(Int(2), "one evaluation per ξ"),

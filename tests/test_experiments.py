@@ -309,9 +309,13 @@ def test_jump_ladder_real_run_reads_the_terrain_ladder(smoke_policies, tmp_path)
 
 def test_checkpoint_returns_converged_at():
     cr = checkpoint_returns
-    assert cr.converged_at([0, 50, 100, 400], [10.0, 17.0, 19.6, 20.0], 0.95) == 100   # 19.5 is 95 % of the way
-    assert cr.converged_at([100, 200], [5.0, 3.0], 0.95) == 200                          # falling curves too
-    assert cr.converged_at([7], [1.0], 0.95) == 7
+    se = [0.5, 0.5, 0.5, 0.5]
+    # within 2 x 0.71 of the last from iteration 100 on
+    assert cr.converged_at([0, 50, 100, 400], [10.0, 17.0, 19.6, 20.0], se, 2.0) == 100
+    # 50 is close to the last but 100 is not: converged only from 400 (it must stay close)
+    assert cr.converged_at([0, 50, 100, 400], [10.0, 19.9, 17.0, 20.0], se, 2.0) == 400
+    assert cr.converged_at([0, 50, 100, 400], [19.5, 19.9, 20.3, 20.0], se, 2.0) == 0
+    assert cr.converged_at([7], [1.0], [0.1], 2.0) == 7
 
 
 def test_checkpoint_returns_real_run(smoke_policies, tmp_path):

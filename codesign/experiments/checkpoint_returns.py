@@ -6,7 +6,7 @@ robots, one deterministic episode each, on the task's fitness course) on the run
 morphology.xi, else --xi), all checkpoints of one ξ in one env put back to the same state before each evaluation
 (same robots, tiles and commands). ``--start LABEL=PATH`` adds the checkpoint a run started from as its iteration 0
 (a fine-tune's generalist). Reported per run and checkpoint: mean return ± standard error over the robots; per run
-the first checkpoint that reaches ``converge_frac`` of the way from its first evaluated return to its last; per
+the first checkpoint from which on every return is within ``converge_se`` standard errors of its last one; per
 ``--pair A:B`` the % gap of A's last evaluation to B's and Welch's t-test between them.
 
 Written to --out-dir: returns.csv, summary.md, returns.png, and evals.jsonl (one line per evaluation: a rerun with
@@ -54,16 +54,19 @@ def checkpoints_of(run_dir: Path, start: str | None) -> list[tuple[int, str]]:
     return found
 
 
-def converged_at(its: list[int], means: list[float], frac: float) -> int | None:
-    """The first iteration whose return reaches frac of the way from the first evaluated return to the last."""
-    if len(means) < 2:
-        return its[0] if its else None
-    start, final = means[0], means[-1]
-    target = start + frac * (final - start)
-    for it, m in zip(its, means):
-        if (m >= target) if final >= start else (m <= target):
-            return it
-    return None
+def converged_at(its: list[int], means: list[float], stderrs: list[float], k: float) -> int | None:
+    """The first iteration from which on every evaluated return is within k standard errors (of the difference) of
+    the last one: where the run stops changing by more than the evaluation can tell. The last checkpoint when the
+    one before it still differs (a run that has not converged by its end)."""
+    if not its:
+        return None
+    last, se_last = means[-1], stderrs[-1]
+    first = len(its) - 1
+    for i in range(len(its) - 2, -1, -1):
+        if abs(means[i] - last) > k * float(np.hypot(stderrs[i], se_last)):
+            break
+        first = i
+    return its[first]
 
 
 def _load_done(path: Path) -> dict:
@@ -106,14 +109,15 @@ def evaluate_runs(runs: list[tuple[str, list[tuple[int, str]], list[float]]], ov
     return out
 
 
-def summarize(results: dict[str, list[dict]], pairs: list[tuple[int, int]], frac: float) -> tuple[list, list]:
+def summarize(results: dict[str, list[dict]], pairs: list[tuple[int, int]], k: float) -> tuple[list, list]:
     labels = list(results)
     runs = []
     for lab in labels:
         its = [r["iteration"] for r in results[lab]]
         means = [r["mean_return"] for r in results[lab]]
+        ses = [r["stderr"] for r in results[lab]]
         runs.append({"label": lab, "iterations": its, "final": results[lab][-1],
-                     "converged_at": converged_at(its, means, frac)})
+                     "converged_at": converged_at(its, means, ses, k)})
     gaps = []
     for a, b in pairs:
         fa, fb = runs[a]["final"], runs[b]["final"]
@@ -124,7 +128,7 @@ def summarize(results: dict[str, list[dict]], pairs: list[tuple[int, int]], frac
     return runs, gaps
 
 
-def markdown(results: dict[str, list[dict]], runs: list, gaps: list, robots: int, frac: float) -> str:
+def markdown(results: dict[str, list[dict]], runs: list, gaps: list, robots: int, k: float) -> str:
     lines = ["| run | ξ | task | iteration: return ± SE | converged at |", "|---|---|---|---|---|"]
     for r in runs:
         rows = results[r["label"]]
@@ -135,8 +139,8 @@ def markdown(results: dict[str, list[dict]], runs: list, gaps: list, robots: int
         lines.append(f"\n{g['run']} against {g['reference']} at their last checkpoints: {C.fmt(g['run_final'])} vs "
                      f"{C.fmt(g['reference_final'])}, gap {C.fmt(g['gap_pct'])} % (Welch p = {C.fmt_p(g['welch_p'])})")
     note = (f"\nReturn = mean undiscounted return of {robots} robots, one deterministic episode each on the task's "
-            f"fitness course; converged at = the first checkpoint reaching {frac:.0%} of the way from the run's first "
-            f"evaluated return to its last.\n")
+            f"fitness course; converged at = the first checkpoint from which on every return is within {k:g} standard "
+            f"errors of the difference to the run's last (the last checkpoint: still changing at the end).\n")
     return "**Evaluation return at checkpoints** (paper Fig. 5)\n\n" + "\n".join(lines) + "\n" + note
 
 
@@ -193,9 +197,9 @@ def main(argv: list[str] | None = None) -> int:
     except UserError as e:
         print(f"checkpoint_returns: error: {e}", file=sys.stderr)
         return 2
-    frac = float(settings["converge_frac"])
-    run_rows, gaps = summarize(results, pairs, frac)
-    table = markdown(results, run_rows, gaps, a.robots, frac)
+    k = float(settings["converge_se"])
+    run_rows, gaps = summarize(results, pairs, k)
+    table = markdown(results, run_rows, gaps, a.robots, k)
     (a.out_dir / "summary.md").write_text(table)
     write_csv(a.out_dir / "returns.csv", ["run", "iteration", "mean_return", "stderr", "obstacles_cleared",
                                           "fall_rate", "goals_reached", "checkpoint"],

@@ -2,7 +2,7 @@
 # fine-tuning against standard training, measured on fixed tiles instead of the lagging training curve).
 job: evaluate                 # the Hydra config the evaluations are composed from (conf/evaluate.yaml)
 robots: 256                   # env.num_envs of every evaluation: one deterministic episode per robot
-converge_frac: 0.95           # "converged at": the first checkpoint whose return reaches this fraction of the way
-                              #   from the run's first evaluated return to its last
+converge_se: 2.0              # "converged at": the first checkpoint from which on every return is within this many
+                              #   standard errors (of the difference) of the run's last one
 overrides: []                 # Hydra overrides applied before the command line's (e.g. task=long_jump)
 out_dir: runs/experiments/checkpoint_returns
