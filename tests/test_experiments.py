@@ -343,6 +343,9 @@ def test_checkpoint_returns_real_run(smoke_policies, tmp_path):
     # a Spatial-DR run fixes no morphology: without --xi that is one error line, exit 2, nothing written
     assert checkpoint_returns.main(["--run", f"a={run}", "--out-dir", str(tmp_path / "none"), *SMOKE]) == 2
     assert not (tmp_path / "none").exists()
+    assert checkpoint_returns.main(["--run", f"a={run}", "--start", "a=/missing.pt", "--xi", "1", "1", "1", "1",
+                                    "--out-dir", str(tmp_path / "none"), *SMOKE]) == 2
+    assert not (tmp_path / "none").exists()
 
 
 def test_cli_argument_errors(tmp_path):

@@ -48,6 +48,9 @@ def checkpoints_of(run_dir: Path, start: str | None) -> list[tuple[int, str]]:
     """(iteration, path) of every model_<it>.pt in run_dir, after the run's starting checkpoint as iteration 0."""
     found = [(int(CHECKPOINT_RE.match(p.name).group(1)), str(p)) for p in list_checkpoints(run_dir)]
     if start is not None:
+        if not Path(start).is_file():
+            raise UserError(f"--start checkpoint not found: {start}")
+        # the start is the policy before any update; the run's model_0.pt (after its first update) gives way to it
         found = [(0, start)] + [(it, p) for it, p in found if it > 0]
     if not found:
         raise UserError(f"{run_dir}: no model_<it>.pt checkpoints")
