@@ -7,6 +7,7 @@ tensorboard event files), the training time, every tensorboard scalar as a wide 
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import gzip
 import json
@@ -181,24 +182,33 @@ def break_at_gaps(its, *series) -> tuple[np.ndarray, ...]:
     return tuple(np.insert(np.asarray(a, dtype=np.float64), at, np.nan) for a in (its, *series))
 
 
-def plot(labels, curves, out: Path, smooth: int, ylabel: str, title: str | None) -> None:
+@contextlib.contextmanager
+def figure(out: Path, xlabel: str, ylabel: str, title: str | None):
+    """The axes of one line plot, saved to ``out`` (PNG) with its labels, grid and legend when the block ends."""
     import matplotlib  # about 0.7 s to import: only the plots need it
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4.2), layout="constrained")
-    for lab, (its, v, _) in zip(labels, curves):
-        x, y, raw = break_at_gaps(its, moving_average(v, smooth), v)
-        line, = ax.plot(x, y, label=lab, lw=1.4)
-        if smooth > 1:  # the raw curve faintly behind the smoothed one
-            ax.plot(x, raw, color=line.get_color(), alpha=0.2, lw=0.8)
-    ax.set_xlabel("iteration")
-    ax.set_ylabel(ylabel)
-    if title:
-        ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=130)
-    plt.close(fig)
+    try:
+        yield ax
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        if title:
+            ax.set_title(title)
+        ax.grid(alpha=0.3)
+        ax.legend()
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(out, dpi=130)
+    finally:
+        plt.close(fig)
+
+
+def plot(labels, curves, out: Path, smooth: int, ylabel: str, title: str | None) -> None:
+    with figure(out, "iteration", ylabel, title) as ax:
+        for lab, (its, v, _) in zip(labels, curves):
+            x, y, raw = break_at_gaps(its, moving_average(v, smooth), v)
+            line, = ax.plot(x, y, label=lab, lw=1.4)
+            if smooth > 1:  # the raw curve faintly behind the smoothed one
+                ax.plot(x, raw, color=line.get_color(), alpha=0.2, lw=0.8)

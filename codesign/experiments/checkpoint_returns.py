@@ -30,7 +30,7 @@ from envs.errors import UserError
 from envs.parkour_env import initial_xi
 from parkour import api
 from parkour.checkpoints import CHECKPOINT_RE, list_checkpoints
-from parkour.runlog import write_csv
+from parkour.runlog import figure, write_csv
 
 
 def run_xi(run_dir: Path, xi: list[float] | None) -> list[float]:
@@ -72,20 +72,10 @@ def converged_at(its: list[int], means: list[float], stderrs: list[float], k: fl
     return its[first]
 
 
-def _load_done(path: Path) -> dict:
-    done = {}
-    if path.is_file():
-        for line in path.read_text().splitlines():
-            if line.strip():
-                r = json.loads(line)
-                done[(r["label"], r["checkpoint"])] = r
-    return done
-
-
 def evaluate_runs(runs: list[tuple[str, list[tuple[int, str]], list[float]]], overrides: list[str], robots: int,
                   settings: dict, evals_path: Path, log=print) -> dict[str, list[dict]]:
     """Every checkpoint of every run; one env per distinct ξ, restored before each evaluation."""
-    done = _load_done(evals_path)
+    done = C.read_done(evals_path, lambda r: (r["label"], r["checkpoint"]))
     ov = list(settings["overrides"] or []) + list(overrides) + [f"env.num_envs={robots}"]
     out: dict[str, list[dict]] = {lab: [] for lab, _, _ in runs}
     envs: dict[tuple, tuple] = {}
@@ -148,25 +138,10 @@ def markdown(results: dict[str, list[dict]], runs: list, gaps: list, robots: int
 
 
 def plot(results: dict[str, list[dict]], out: Path, title: str | None) -> None:
-    import matplotlib  # only the plot needs it
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4.2), layout="constrained")
-    for lab, rows in results.items():
-        x = [r["iteration"] for r in rows]
-        ax.errorbar(x, [r["mean_return"] for r in rows], yerr=[r["stderr"] for r in rows], label=lab, marker="o",
-                    ms=4, capsize=3, lw=1.4)
-    ax.set_xlabel("training iteration")
-    ax.set_ylabel("evaluation return (± SE over robots)")
-    if title:
-        ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=130)
-    plt.close(fig)
+    with figure(out, "training iteration", "evaluation return (± SE over robots)", title) as ax:
+        for lab, rows in results.items():
+            ax.errorbar([r["iteration"] for r in rows], [r["mean_return"] for r in rows],
+                        yerr=[r["stderr"] for r in rows], label=lab, marker="o", ms=4, capsize=3, lw=1.4)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -9,6 +9,7 @@ episode, the push timer keeps counting and the env's random generator advances b
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from pathlib import Path
@@ -116,6 +117,14 @@ def parse_pairs(specs: list[str], labels: list[str]) -> list[tuple[int, int]]:
                 raise SystemExit(f"error: --pair {s!r}: {tok!r} is neither a label ({labels}) nor a run index")
         out.append((idx[0], idx[1]))
     return out
+
+
+def read_done(path: Path, key) -> dict:
+    """An experiment's resume log (evals.jsonl: one JSON record per evaluation) as {key(record): record}; empty
+    before the first evaluation."""
+    if not Path(path).is_file():
+        return {}
+    return {key(r): r for r in (json.loads(line) for line in Path(path).read_text().splitlines() if line.strip())}
 
 
 def jsonable(x):

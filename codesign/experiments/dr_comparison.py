@@ -35,16 +35,6 @@ def _identity(label, ckpt, j, xi) -> tuple:
     return (label, str(ckpt), int(j), tuple(np.round(np.asarray(xi, dtype=float), 6).tolist()))
 
 
-def _load_done(path: Path) -> dict:
-    done = {}
-    if path.is_file():
-        for line in path.read_text().splitlines():
-            if line.strip():
-                r = json.loads(line)
-                done[_identity(r["label"], r["checkpoint"], r["index"], r["xi"])] = r
-    return done
-
-
 def _check_meta(out_dir: Path, meta: dict) -> None:
     """An out dir holds one comparison: refuse to mix evaluations made under other overrides into it."""
     p = out_dir / "meta.json"
@@ -123,7 +113,7 @@ def run(checkpoints: list[tuple[str, str]], num_morphologies: int, overrides: li
     out_dir.mkdir(parents=True, exist_ok=True)
     _check_meta(out_dir, meta)
     evals_path = out_dir / "evals.jsonl"
-    done = _load_done(evals_path)
+    done = C.read_done(evals_path, lambda r: _identity(r["label"], r["checkpoint"], r["index"], r["xi"]))
 
     env = snap = None
     fitness = {lab: np.full(num_morphologies, np.nan) for lab, _ in checkpoints}
