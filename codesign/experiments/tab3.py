@@ -33,9 +33,19 @@ def load(run_dir: Path) -> dict:
     cfg = OmegaConf.load(cfg_path) if cfg_path.exists() else None
     # a method fine-tunes when its trials did: evaluation-only methods record 0 iterations
     fine_tunes = any(int(t.get("iterations") or 0) > 0 for t in s["done"])
-    fine_tune = f"{cfg.env.num_envs} robots x {cfg.runner.max_iterations} it" if cfg is not None and fine_tunes else "—"
+    fine_tune = "—"
+    if cfg is not None and fine_tunes:
+        fine_tune = f"{cfg.env.num_envs} robots x {cfg.runner.max_iterations} it"
+        # where the fine-tune's curriculum starts decides what it trains on (levels rise ~1 per episode)
+        top = OmegaConf.select(cfg, "env.curriculum.max_init_level")
+        fine_tune += f", from levels 0-{top}" if top is not None else ""
     return {"dir": run_dir, "task": meta.get("task"), "method": meta.get("method"), "summary": s,
             "budget": cfg.codesign.n_trials if cfg is not None else None, "fine_tune": fine_tune}
+
+
+def label(run: dict) -> str:
+    """The method and, for a fine-tuning one, its fine-tune: two runs of one method stay apart in the pairs."""
+    return run["method"] + (f" ({run['fine_tune']})" if run["fine_tune"] != "—" else "")
 
 
 def _xi(x) -> str:
@@ -73,7 +83,7 @@ def render(runs: list[dict], decimals: int) -> str:
     for i, a in enumerate(runs):
         for b in runs[i + 1:]:
             if a["task"] == b["task"] and (p := paired(a, b, decimals)):
-                pairs.append(f"| {a['task']} | {a['method']} − {b['method']} | {p['n']} | {p['mean']:+.2f} ± "
+                pairs.append(f"| {a['task']} | {label(a)} − {label(b)} | {p['n']} | {p['mean']:+.2f} ± "
                              f"{p['se']:.2f} | {p['min']:+.2f} to {p['max']:+.2f} |")
     if pairs:
         lines += ["", "Paired at the ξ both runs evaluated (same seed: the Sobol points):", "",
@@ -93,9 +103,8 @@ def plot(runs: list[dict], path: Path) -> None:
         for r in (r for r in runs if r["task"] == task):
             done = sorted(r["summary"]["done"], key=lambda t: t["trial"])
             if done:
-                label = r["method"] + (f" ({r['fine_tune']})" if r["fine_tune"] != "—" else "")
                 ax.step([t["trial"] + 1 for t in done], np.maximum.accumulate([t["fitness"] for t in done]),
-                        where="post", lw=2, label=label)
+                        where="post", lw=2, label=label(r))
         ax.set_title(task)
         ax.set_xlabel("candidates evaluated")
         ax.set_ylabel("best fitness so far")

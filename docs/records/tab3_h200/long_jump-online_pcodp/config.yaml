@@ -1,7 +1,8 @@
 morphology:
-  bounds:
+  xi_range:
   - 0.6
   - 1.4
+  bounds: ${.xi_range}
   xi: null
   template: urdf_templates/quadruped.urdf
   eta:
@@ -251,7 +252,7 @@ runner:
     onnx: true
 device: cuda:0
 seed: 1
-torch_threads: null
+torch_threads: 4
 cuda_tf32: true
 verbose: false
 warp:
@@ -273,10 +274,8 @@ codesign:
   reuse_env: true
   max_consecutive_failures: 5
   retry_failed: false
-  limits:
-  - 0.6
-  - 1.4
-  report: false
+  limits: ${morphology.xi_range}
+  report: true
   bo:
     noise: observed
     min_noise_rel: 0.001
@@ -311,4 +310,4 @@ codesign:
 job: codesign
 checkpoint: checkpoints/generalist/model.pt
 resume: true
-run_dir: /tmp/tab3/long_jump-online_pcodp
+run_dir: /tmp/runs/long_jump-online_pcodp

@@ -1,7 +1,8 @@
 morphology:
-  bounds:
+  xi_range:
   - 0.6
   - 1.4
+  bounds: ${.xi_range}
   xi: null
   template: urdf_templates/quadruped.urdf
   eta:
@@ -61,7 +62,7 @@ env:
       orientation: -1.0
       collision: -10.0
       feet_stumble: -1.0
-  num_envs: 2048
+  num_envs: 6144
   episode_length_s: 20.0
   action_scale: 0.25
   clip_actions: 4.8
@@ -232,7 +233,7 @@ algo:
     obs_normalization: true
 runner:
   num_steps_per_env: 24
-  max_iterations: 100
+  max_iterations: 400
   save_interval: 0
   progress_s: 30
   git_diff: false
@@ -251,7 +252,7 @@ runner:
     onnx: true
 device: cuda:0
 seed: 1
-torch_threads: null
+torch_threads: 4
 cuda_tf32: true
 verbose: false
 warp:
@@ -273,10 +274,8 @@ codesign:
   reuse_env: true
   max_consecutive_failures: 5
   retry_failed: false
-  limits:
-  - 0.6
-  - 1.4
-  report: false
+  limits: ${morphology.xi_range}
+  report: true
   bo:
     noise: observed
     min_noise_rel: 0.001
@@ -311,4 +310,4 @@ codesign:
 job: codesign
 checkpoint: checkpoints/generalist/model.pt
 resume: true
-run_dir: /tmp/tab3/long_jump-ours
+run_dir: /tmp/runs/long_jump-ours
