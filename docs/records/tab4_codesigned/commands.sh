@@ -14,3 +14,11 @@ python -m codesign.experiments.jump_ladder --checkpoint checkpoints/generalist/m
     --xi $XL --out-dir ladder_lj_gen torch_threads=2
 python -m codesign.experiments.jump_ladder --checkpoint checkpoints/generalist/model.pt --attempts 256 --task high_jump \
     --xi $XH --out-dir ladder_hj_gen torch_threads=2
+# The rollout strip (docs/figures/codesigned_long_jump_strip.png: the fine-tuned policy above, the generalist below,
+# the same legs, on the course's top level: every gap 1.4 m over a 1 m deep pit); frames.json of each here.
+P="task=long_jump evaluate.course=true play.level=9 play.seconds=14 play.fps=10 play.width=320 play.height=180 \
+   play.snapshot_every_s=1.0 play.snapshot_columns=5 play.web=false task.terrain.params.gap.depth=[1.0,1.0]"
+python -m parkour.play checkpoint=runs/tab4/lj_best_ft/model_199.pt "play.xi=[[$(echo $XL | tr ' ' ,)]]" $P \
+    "play.label='co-designed legs: fine-tuned policy'" hydra.run.dir=runs/tab4/play_ft
+python -m parkour.play checkpoint=checkpoints/generalist/model.pt "play.xi=[[$(echo $XL | tr ' ' ,)]]" $P play.colour_offset=1 \
+    "play.label='co-designed legs: generalist as is'" hydra.run.dir=runs/tab4/play_gen
