@@ -189,6 +189,8 @@ class CodesignLoop:
 
     # ---- the loop -------------------------------------------------------------------------------------------------
     def run(self) -> list[dict]:
+        if self.record.events:  # a resumed run: reports leave out the time between invocations (report.summarize)
+            self.record.append({"type": "resume"})
         failed = [t for t in self.record.finished() if t["status"] == "failed"]
         if failed and self.s.retry_failed:
             self.log(f"[codesign] retrying {len(failed)} failed trial(s): {[t['trial'] for t in failed]}")

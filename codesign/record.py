@@ -7,7 +7,7 @@ fixed from then on) and a ``trial`` line when it finishes (status ``done`` or ``
 ignore with a warning. A pending trial without a final line is what was in flight when the process died; resume runs
 it again with the same ξ (a new attempt) and never repeats a finished one, except that a ``retry`` line (written by
 a run with codesign.retry_failed=true / heatmap.retry_failed=true) reopens a failed trial: it is pending again, and
-its next final line is the one that counts.
+its next final line is the one that counts. A ``resume`` line marks where a resumed invocation starts.
 """
 
 from __future__ import annotations

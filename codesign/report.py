@@ -30,6 +30,18 @@ def _num(v, fmt=".4g") -> str:
     return "—" if v is None else format(float(v), fmt)
 
 
+def _starts_invocation(e: dict, events: list[dict]) -> bool:
+    """Whether record line e is the first of a resumed invocation: a ``resume`` line, or (records written before
+    those lines existed) the restart of an attempt that has no final line, which only a resume does."""
+    if e.get("type") == "resume":
+        return True
+    if e.get("type") != "pending" or e.get("attempt", 0) == 0 or any(x.get("type") == "resume" for x in events):
+        return False
+    prev = e["attempt"] - 1
+    return not any(x.get("type") == "trial" and x["trial"] == e["trial"] and x.get("attempt", 0) == prev
+                   for x in events)
+
+
 def summarize(meta: dict, events: list[dict]) -> dict:
     fin = finished_trials(events)
     done = [t for t in fin if t["status"] == "done"]
@@ -46,11 +58,17 @@ def summarize(meta: dict, events: list[dict]) -> dict:
         "trial_wall_s": sum(float(e.get("wall_s") or 0.0) for e in finals),
     }
     try:
-        ts = [_dt.datetime.fromisoformat(e.get("time") or e.get("created")) for e in [meta, *events]
-              if e.get("time") or e.get("created")]
+        stamped = [(_dt.datetime.fromisoformat(e.get("time") or e.get("created")), e) for e in [meta, *events]
+                   if e.get("time") or e.get("created")]
+        ts = [t for t, _ in stamped]
         times["elapsed_s"] = (max(ts) - min(ts)).total_seconds() if ts else 0.0
+        gaps = [(t - stamped[i - 1][0]).total_seconds() for i, (t, e) in enumerate(stamped)
+                if i > 0 and _starts_invocation(e, events)]
+        times["invocations"] = 1 + len(gaps)
+        times["running_s"] = times["elapsed_s"] - sum(gaps)
     except (TypeError, ValueError):
-        times["elapsed_s"] = None
+        times["elapsed_s"] = times["running_s"] = None
+        times["invocations"] = None
     ranked = sorted(done, key=lambda t: -t["fitness"])
     return {"meta": meta, "finished": fin, "done": done, "failed": failed, "pending": pending_trials(events),
             "ranked": ranked, "best": ranked[0] if ranked else None, "times": times}
@@ -252,7 +270,11 @@ def render_markdown(summary: dict) -> str:
     for key, label in (("finetune_s", "fine-tune"), ("evaluate_s", "evaluate"), ("bo_s", "BO (GP fit + qLogNEI)")):
         share = f"{100 * t[key] / total:.1f} %" if total > 0 else "—"
         lines.append(f"| {label} | {hms(t[key])} | {share} |")
-    lines += [f"| sum | {hms(total)} | |", f"| elapsed, first to last record line | {hms(t['elapsed_s'])} | |", ""]
+    lines += [f"| sum | {hms(total)} | |", f"| elapsed, first to last record line | {hms(t['elapsed_s'])} | |"]
+    if (t.get("invocations") or 1) > 1:
+        lines += [f"| running: elapsed less the time between its {t['invocations']} invocations "
+                  f"(each resume's first line after the last line before it) | {hms(t['running_s'])} | |"]
+    lines += [""]
     if summary["failed"]:
         lines += ["## Failed trials", ""]
         for tr in summary["failed"]:

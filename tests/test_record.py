@@ -105,6 +105,8 @@ def test_resume_after_sigkill_neither_repeats_nor_loses(tmp_path):
     for t in range(4):  # finished trials are untouched
         assert fin[t] == done_before[t]
     assert fin[4]["attempt"] == 1 and fin[4]["source"] == "bo"
+    after = _events(run_dir)[len(before):]  # the resumed invocation starts with its marker, before the restart
+    assert after[0]["type"] == "resume" and after[1]["type"] == "pending" and after[1]["trial"] == 4
 
     # A third session with nothing left to do runs nothing.
     rec, loop = _loop(run_dir, fitness)

@@ -10,7 +10,7 @@ import pytest
 from PIL import Image
 
 from codesign.record import TrialRecord
-from codesign.report import write_report
+from codesign.report import summarize, write_report
 
 REPO = Path(__file__).resolve().parents[1]
 NAMES = ["front_thigh", "front_shank", "hind_thigh", "hind_shank"]
@@ -127,3 +127,33 @@ def test_report_says_what_the_fitness_measured(tmp_path, gap, cleared, verdict):
     assert "**not** the one the pretrained checkpoint was trained with (differs in scales" in text
     assert f"| {cleared:.2f} | 25 % |" in text and verdict in text
     assert ("pipeline check" in text) == (cleared == 0.0)
+
+
+def _timed(events: list[tuple[str, dict]]) -> list[dict]:
+    return [{"time": f"2026-01-01T{hms}+00:00", **e} for hms, e in events]
+
+
+@pytest.mark.parametrize("marker", ["resume_line", "restart_only"])
+def test_running_time_leaves_out_the_time_between_invocations(marker):
+    """A run stopped with trial 1 in flight and resumed two hours later: the report's running time is the two
+    invocations' spans (100 s each), not the two hours; records without resume lines are read from the restart."""
+    xi = {"xi": [1.0] * 4, "xi_unit": [0.5] * 4, "source": "sobol"}
+    first = [("10:00:00", {"type": "pending", "trial": 0, "attempt": 0, **xi}),
+             ("10:01:40", {"type": "trial", "trial": 0, "attempt": 0, "status": "done", "fitness": 1.0, **xi}),
+             ("10:01:40", {"type": "pending", "trial": 1, "attempt": 0, **xi})]  # killed in flight
+    second = [("12:00:00", {"type": "pending", "trial": 1, "attempt": 1, **xi}),
+              ("12:01:40", {"type": "trial", "trial": 1, "attempt": 1, "status": "done", "fitness": 2.0, **xi})]
+    if marker == "resume_line":
+        second = [("12:00:00", {"type": "resume"})] + second
+    meta = {"type": "meta", "created": "2026-01-01T10:00:00+00:00", "task": "long_jump"}
+    t = summarize(meta, _timed(first + second))["times"]
+    assert t["elapsed_s"] == 2 * 3600 + 100
+    assert t["invocations"] == 2 and t["running_s"] == 200
+
+    # one invocation, with a failed trial re-run by retry_failed: nothing is left out
+    retry = [("10:02:00", {"type": "trial", "trial": 1, "attempt": 0, "status": "failed", "fitness": None, **xi}),
+             ("10:02:00", {"type": "retry", "trial": 1, "attempt": 0, **xi}),
+             ("10:02:00", {"type": "pending", "trial": 1, "attempt": 1, **xi}),
+             ("10:03:00", {"type": "trial", "trial": 1, "attempt": 1, "status": "done", "fitness": 2.0, **xi})]
+    t = summarize(meta, _timed(first + retry))["times"]
+    assert t["invocations"] == 1 and t["running_s"] == t["elapsed_s"] == 180

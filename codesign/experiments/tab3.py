@@ -5,7 +5,8 @@ Each RUN_DIR is a ``codesign.run`` record (``trials.jsonl`` + ``config.yaml``). 
 
 * ``table.md``: one row per run -- task, method, the fine-tune each candidate got (robots x iterations, from the
   run's config.yaml), trials done of the budget, best ξ and best fitness ± its standard error, obstacles cleared and
-  falls of the best, and the wall time from the record (first to last line) split into fine-tune, evaluation and BO;
+  falls of the best, and the wall time from the record (first to last line, less the time between the invocations of
+  a resumed run) split into fine-tune, evaluation and BO;
   then, per task, the paired difference at the ξ that two runs both evaluated (the Sobol points are shared when the
   seeds are), which is what fine-tuning buys on the same legs.
 * ``best_so_far.png``: one panel per task, the best-so-far fitness of every run over its trials.
@@ -59,8 +60,9 @@ def row(run: dict) -> str:
     best = f"**{b['fitness']:.2f} ± {b['stderr']:.2f}**" if b else "—"
     cleared = f"{ev['obstacles_cleared']:.2f}, {100 * ev['fall_rate']:.0f} %" if "obstacles_cleared" in ev else "—"
     budget = f" of {run['budget']}" if run["budget"] else ""
+    resumed = f" ({t['invocations']} invocations)" if (t.get("invocations") or 1) > 1 else ""
     return (f"| {run['task']} | {run['method']} | {run['fine_tune']} | {len(s['done'])}{budget} | "
-            f"{_xi(b['xi']) if b else '—'} | {best} | {cleared} | {hms(t['elapsed_s'])} | "
+            f"{_xi(b['xi']) if b else '—'} | {best} | {cleared} | {hms(t['running_s'])}{resumed} | "
             f"{hms(t['finetune_s'])} / {hms(t['evaluate_s'])} / {hms(t['bo_s'])} |")
 
 
