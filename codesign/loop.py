@@ -189,9 +189,11 @@ class CodesignLoop:
 
     # ---- the loop -------------------------------------------------------------------------------------------------
     def run(self) -> list[dict]:
-        if self.record.events:  # a resumed run: reports leave out the time between invocations (report.summarize)
-            self.record.append({"type": "resume"})
         failed = [t for t in self.record.finished() if t["status"] == "failed"]
+        work_left = (self.record.pending() or (failed and self.s.retry_failed)
+                     or self.record.next_trial_id() < self.s.n_trials)
+        if self.record.events and work_left:  # resumed: reports leave out the time between invocations (report.py)
+            self.record.append({"type": "resume"})
         if failed and self.s.retry_failed:
             self.log(f"[codesign] retrying {len(failed)} failed trial(s): {[t['trial'] for t in failed]}")
             for t in failed:  # reopens the trial (record.finished_trials); its pending line is the retry line

@@ -108,11 +108,12 @@ def test_resume_after_sigkill_neither_repeats_nor_loses(tmp_path):
     after = _events(run_dir)[len(before):]  # the resumed invocation starts with its marker, before the restart
     assert after[0]["type"] == "resume" and after[1]["type"] == "pending" and after[1]["trial"] == 4
 
-    # A third session with nothing left to do runs nothing.
+    # A third session with nothing left to do runs nothing and leaves the record as it was.
+    finished = (run_dir / RECORD_NAME).read_bytes()
     rec, loop = _loop(run_dir, fitness)
     with rec:
         loop.run()
-    assert len(calls) == 3
+    assert len(calls) == 3 and (run_dir / RECORD_NAME).read_bytes() == finished
 
 
 def test_interrupt_in_fitness_leaves_a_pending_trial(tmp_path):
