@@ -30,16 +30,14 @@ def _num(v, fmt=".4g") -> str:
     return "—" if v is None else format(float(v), fmt)
 
 
-def _starts_invocation(e: dict, events: list[dict]) -> bool:
-    """Whether record line e is the first of a resumed invocation: a ``resume`` line, or (records written before
-    those lines existed) the restart of an attempt that has no final line, which only a resume does."""
-    if e.get("type") == "resume":
-        return True
-    if e.get("type") != "pending" or e.get("attempt", 0) == 0 or any(x.get("type") == "resume" for x in events):
-        return False
-    prev = e["attempt"] - 1
-    return not any(x.get("type") == "trial" and x["trial"] == e["trial"] and x.get("attempt", 0) == prev
-                   for x in events)
+def _invocation_starts(events: list[dict]) -> list[bool]:
+    """Per record line, whether it is the first of a resumed invocation: a ``resume`` line, or (records written
+    before those lines existed) the restart of an attempt that has no final line, which only a resume does."""
+    if any(e.get("type") == "resume" for e in events):
+        return [e.get("type") == "resume" for e in events]
+    finals = {(e["trial"], e.get("attempt", 0)) for e in events if e.get("type") == "trial"}
+    return [e.get("type") == "pending" and e.get("attempt", 0) > 0 and (e["trial"], e["attempt"] - 1) not in finals
+            for e in events]
 
 
 def summarize(meta: dict, events: list[dict]) -> dict:
@@ -58,12 +56,12 @@ def summarize(meta: dict, events: list[dict]) -> dict:
         "trial_wall_s": sum(float(e.get("wall_s") or 0.0) for e in finals),
     }
     try:
-        stamped = [(_dt.datetime.fromisoformat(e.get("time") or e.get("created")), e) for e in [meta, *events]
+        stamped = [(_dt.datetime.fromisoformat(e.get("time") or e.get("created")), start)
+                   for e, start in zip([meta, *events], [False, *_invocation_starts(events)])
                    if e.get("time") or e.get("created")]
         ts = [t for t, _ in stamped]
         times["elapsed_s"] = (max(ts) - min(ts)).total_seconds() if ts else 0.0
-        gaps = [(t - stamped[i - 1][0]).total_seconds() for i, (t, e) in enumerate(stamped)
-                if i > 0 and _starts_invocation(e, events)]
+        gaps = [(t - stamped[i - 1][0]).total_seconds() for i, (t, start) in enumerate(stamped) if i > 0 and start]
         times["invocations"] = 1 + len(gaps)
         times["running_s"] = times["elapsed_s"] - sum(gaps)
     except (TypeError, ValueError):
