@@ -108,7 +108,7 @@ def test_resume_after_sigkill_neither_repeats_nor_loses(tmp_path):
     after = _events(run_dir)[len(before):]  # the resumed invocation starts with its marker, before the restart
     assert after[0]["type"] == "resume" and after[1]["type"] == "pending" and after[1]["trial"] == 4
 
-    # A third session with nothing left to do runs nothing and leaves the record as it was.
+    # A third invocation with nothing left to do runs nothing and leaves the record as it was.
     finished = (run_dir / RECORD_NAME).read_bytes()
     rec, loop = _loop(run_dir, fitness)
     with rec:
