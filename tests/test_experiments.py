@@ -150,6 +150,38 @@ def test_dr_summary_and_table_on_synthetic_fitness():
     assert C.fmt_p(4.42e-5) == "4.42×10^-5" and C.fmt_p(0.5) == "0.500" and C.fmt_p(float("nan")) == "n/a"
 
 
+def test_dr_seeds_of_one_policy_are_pooled_per_xi_and_their_means_compared():
+    rng = np.random.default_rng(2)
+    base = rng.normal(10.0, 2.0, 50)   # what a ξ is worth, whoever walks it
+    runs = {("spatial", 1): base + 3.0 + rng.normal(0, 0.5, 50), ("spatial", 2): base + 2.0 + rng.normal(0, 0.5, 50),
+            ("none", 1): base + rng.normal(0, 0.5, 50), ("none", 2): base + 0.5 + rng.normal(0, 0.5, 50),
+            ("temporal", 1): base - 4.0 + rng.normal(0, 0.5, 50)}
+    labels, fit, seed_means = dr_comparison.pool_seeds([k[0] for k in runs], list(runs.values()))
+    assert labels == ["spatial", "none", "temporal"]
+    assert np.allclose(fit["spatial"], (runs["spatial", 1] + runs["spatial", 2]) / 2)
+    assert np.array_equal(fit["temporal"], runs["temporal", 1])
+    assert seed_means["none"] == pytest.approx([runs["none", 1].mean(), runs["none", 2].mean()])
+    summ = dr_comparison.summarize(labels, fit, seed_means)
+    ref = sps.ttest_ind(seed_means["spatial"], seed_means["none"], equal_var=False)
+    assert (summ["none"]["seed_welch_t"], summ["none"]["seed_welch_p"]) == pytest.approx((ref.statistic, ref.pvalue))
+    assert summ["none"]["paired_p"] == pytest.approx(sps.ttest_rel(fit["spatial"], fit["none"]).pvalue)
+    assert "seed_welch_p" not in summ["temporal"]          # one seed: no test over seed means
+    assert summ["spatial"]["seeds"] == 2 and summ["temporal"]["seeds"] == 1
+    meta = {"num_envs": 10, "task": "long_jump", "num_morphologies": 50, "bounds": [0.6, 1.4], "xi_seed": 0,
+            "alpha": 0.05}
+    md = dr_comparison.markdown_table(labels, summ, meta, "Table II")
+    assert "| seeds | 2 | 2 | 1 |" in md and "per ξ the mean over its seeds" in md
+    assert f"| P-value vs spatial (Welch over the seed means) | — | {C.fmt_p(ref.pvalue)} | — |" in md
+    assert "seeds" not in dr_comparison.markdown_table(labels, dr_comparison.summarize(labels, fit), meta, "T")
+    cks = [("spatial", "a.pt"), ("spatial", "b.pt"), ("none", "c.pt")]
+    assert [dr_comparison._column(cks, i) for i in range(3)] == ["spatial_1", "spatial_2", "none"]
+    assert C.parse_labelled(["s=a.pt", "s=b.pt"], repeats=True) == [("s", "a.pt"), ("s", "b.pt")]
+    with pytest.raises(SystemExit, match="twice"):
+        C.parse_labelled(["s=a.pt", "s=a.pt"], repeats=True)
+    with pytest.raises(SystemExit, match="distinct"):
+        C.parse_labelled(["s=a.pt", "s=b.pt"])
+
+
 # ---------------------------------------------------------------------------------------------------------- curves
 def _fake_run(d: Path, rewards, none_first: int = 2, resumed_at: int | None = None) -> None:
     d.mkdir(parents=True)
@@ -276,12 +308,18 @@ def test_many_morphologies_in_one_simulation(smoke_policies, tmp_path):
         api.evaluate_many(cfg, xis, str(p1), robots_per_xi=1)
 
     settings = C.load_settings("dr_comparison")
-    cks = [("a", str(p1)), ("b", str(smoke_policies[0]))]
+    # "b" has two seeds, the second of them the policy "a": pooled per ξ, each seed also kept on its own
+    cks = [("a", str(p1)), ("b", str(smoke_policies[0])), ("b", str(p1))]
     out = tmp_path / "batched"
     res = dr_comparison.run(cks, 3, SMOKE, out, 0, settings, log=lambda *_: None, robots_per_xi=2)
     lines = [json.loads(x) for x in (out / "evals.jsonl").read_text().splitlines()]
-    assert len(lines) == 6 and all(r["episodes"] == 2 for r in lines)
+    assert len(lines) == 9 and all(r["episodes"] == 2 for r in lines)
     assert np.all(np.isfinite(res["fitness"]["a"])) and "welch_p" in res["summary"]["b"]
+    per_run = res["fitness_per_run"]
+    assert per_run["b_2"] == res["fitness"]["a"]               # same policy, same ξ, same course: same fitness
+    assert np.allclose(res["fitness"]["b"], (np.asarray(per_run["b_1"]) + per_run["b_2"]) / 2)
+    assert res["summary"]["b"]["seeds"] == 2 and "seed_welch_p" not in res["summary"]["b"]  # "a": one seed
+    assert "b_2_fitness" in open(out / "per_morphology.csv").readline()
     again = dr_comparison.run(cks, 3, SMOKE, out, 0, settings, log=lambda *_: None, robots_per_xi=2)
     assert all(t["evaluated"] == 0 for t in again["timing"].values()) and again["fitness"] == res["fitness"]
     with pytest.raises(SystemExit, match="another --out-dir"):

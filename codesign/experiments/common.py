@@ -84,8 +84,9 @@ def sample_xi(n: int, bounds, seed: int) -> np.ndarray:
     return draw(np.random.default_rng(int(seed)), n, bounds)
 
 
-def parse_labelled(items: list[str], what: str = "--checkpoint") -> list[tuple[str, str]]:
-    """["label=path", ...] -> [(label, path)]; a bare path is labelled by its parent dir and file name."""
+def parse_labelled(items: list[str], what: str = "--checkpoint", repeats: bool = False) -> list[tuple[str, str]]:
+    """["label=path", ...] -> [(label, path)]; a bare path is labelled by its parent dir and file name. repeats:
+    a label may name several paths (seeds of one policy), each (label, path) pair once."""
     out = []
     for it in items:
         label, sep, path = it.partition("=")
@@ -95,7 +96,10 @@ def parse_labelled(items: list[str], what: str = "--checkpoint") -> list[tuple[s
             raise SystemExit(f"error: {what} expects LABEL=PATH, got {it!r}")
         out.append((label, path))
     labels = [label for label, _ in out]
-    if len(set(labels)) != len(labels):
+    if repeats and len(set(out)) != len(out):
+        twice = sorted({it for it in items if items.count(it) > 1})
+        raise SystemExit(f"error: {what} gives the same LABEL=PATH twice: {twice}")
+    if not repeats and len(set(labels)) != len(labels):
         raise SystemExit(f"error: {what} labels must be distinct, got {labels}")
     return out
 
