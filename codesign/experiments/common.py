@@ -84,6 +84,14 @@ def sample_xi(n: int, bounds, seed: int) -> np.ndarray:
     return draw(np.random.default_rng(int(seed)), n, bounds)
 
 
+def group_by_label(labels: list[str], items: list) -> dict[str, list]:
+    """Items that share a label (seeds of one arm or policy), labels in the order of their first item."""
+    groups: dict[str, list] = {}
+    for lab, it in zip(labels, items):
+        groups.setdefault(lab, []).append(it)
+    return groups
+
+
 def parse_labelled(items: list[str], what: str = "--checkpoint", repeats: bool = False) -> list[tuple[str, str]]:
     """["label=path", ...] -> [(label, path)]; a bare path is labelled by its parent dir and file name. repeats:
     a label may name several paths (seeds of one policy), each (label, path) pair once."""

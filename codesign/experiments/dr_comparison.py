@@ -53,13 +53,10 @@ def _check_meta(out_dir: Path, meta: dict) -> None:
 def pool_seeds(run_labels: list[str], run_fitness: list[np.ndarray]) -> tuple[list[str], dict, dict]:
     """Runs that share a label are seeds of one policy: (labels in first-seen order, per-ξ fitness averaged over
     each label's seeds, each label's per-seed mean fitness)."""
-    labels = list(dict.fromkeys(run_labels))
-    fitness, seed_means = {}, {}
-    for lab in labels:
-        runs = [np.asarray(f, dtype=np.float64) for rl, f in zip(run_labels, run_fitness) if rl == lab]
-        fitness[lab] = np.mean(np.vstack(runs), axis=0)
-        seed_means[lab] = [S.mean_stderr(f)[0] for f in runs]
-    return labels, fitness, seed_means
+    groups = C.group_by_label(run_labels, [np.asarray(f, dtype=np.float64) for f in run_fitness])
+    fitness = {lab: np.mean(np.vstack(runs), axis=0) for lab, runs in groups.items()}
+    seed_means = {lab: [S.mean_stderr(f)[0] for f in runs] for lab, runs in groups.items()}
+    return list(groups), fitness, seed_means
 
 
 def summarize(labels: list[str], fitness: dict[str, np.ndarray], seed_means: dict | None = None) -> dict:
@@ -156,6 +153,7 @@ def run(checkpoints: list[tuple[str, str]], num_morphologies: int, overrides: li
     fitness = [np.full(num_morphologies, np.nan) for _ in checkpoints]
     rows = [[None] * num_morphologies for _ in checkpoints]
     timing = {}
+    columns = [_column(checkpoints, i) for i in range(len(checkpoints))]
     for i, (lab, ck) in enumerate(checkpoints):
         t0, n_new = time.perf_counter(), 0
         if robots_per_xi is not None and any(_identity(lab, ck, j, xi) not in done for j, xi in enumerate(xis)):
@@ -184,14 +182,13 @@ def run(checkpoints: list[tuple[str, str]], num_morphologies: int, overrides: li
                     f"± {ev['stderr']:.3f}")
             rows[i][j] = done[key]
             fitness[i][j] = done[key]["mean_return"]
-        timing[_column(checkpoints, i)] = {"evaluated": n_new, "wall_s": time.perf_counter() - t0}
+        timing[columns[i]] = {"evaluated": n_new, "wall_s": time.perf_counter() - t0}
 
     labels, arm_fitness, seed_means = pool_seeds([lab for lab, _ in checkpoints], fitness)
     seeded = len(labels) < len(checkpoints)
     summary = summarize(labels, arm_fitness, seed_means if seeded else None)
     table = markdown_table(labels, summary, meta, title or settings["title"])
     (out_dir / "table.md").write_text(table)
-    columns = [_column(checkpoints, i) for i in range(len(checkpoints))]
     header = ["index", "xi_front_thigh", "xi_front_shank", "xi_hind_thigh", "xi_hind_shank"]
     for col in columns:
         header += [f"{col}_fitness", f"{col}_stderr", f"{col}_goals_reached", f"{col}_fall_rate"]

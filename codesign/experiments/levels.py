@@ -39,9 +39,7 @@ def at_mark(rows: list[dict], mark: int, window: int, types, parked_weight: floa
 def summarize(labels, runs, marks, window: int, types, parked_weight: float) -> list[dict]:
     """One row per (mark, arm), arms in the order of their first run: {arm, seeds, runs, iteration,
     values: {column: [per-seed values of the seeds that reached the mark]}}."""
-    arms = {}
-    for lab, rows in zip(labels, runs):
-        arms.setdefault(lab, []).append(rows)
+    arms = C.group_by_label(labels, runs)
     cols = [*types, "parked", "return", "score"]
     out = []
     for mark in marks:
