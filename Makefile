@@ -10,7 +10,7 @@ TORCH   ?= torch==2.13.0
 TORCH_INDEX ?= https://download.pytorch.org/whl/cpu
 NGPUS   ?= 2
 
-.PHONY: install test-deps test test-fast demo play diagnose pretrain pretrain-multigpu finetune evaluate codesign heatmap offline report bench stand clean
+.PHONY: install test-deps test test-fast demo play diagnose pretrain pretrain-multigpu finetune evaluate codesign pipeline heatmap offline report bench stand clean
 
 install: $(STAMP)
 
@@ -71,6 +71,11 @@ diagnose: install
 
 codesign: install
 	$(VPY) -m codesign.run $(ARGS)
+
+# Pre-training, then co-design from its last checkpoint (codesign/pipeline.py):
+# make pipeline ARGS='--out runs/pipeline --pretrain "device=cuda:0" --codesign "task=long_jump device=cuda:0"'
+pipeline: install
+	$(VPY) -m codesign.pipeline $(ARGS)
 
 heatmap: install
 	$(VPY) -m codesign.heatmap $(ARGS)

@@ -6,7 +6,7 @@ import pytest
 
 CLIS = ["parkour.bench", "parkour.ship", "envs.stand", "envs.bench", "envs.morphology", "codesign.report",
         "codesign.experiments.fig6", "codesign.experiments.dr_comparison", "codesign.experiments.jump_ladder",
-        "codesign.experiments.curves"]
+        "codesign.experiments.curves", "codesign.pipeline"]
 
 
 @pytest.mark.parametrize("module", CLIS)
