@@ -27,7 +27,7 @@ from envs.errors import UserError, one_line
 from parkour.checkpoints import list_checkpoints
 from parkour.fileio import atomic_write_json
 from parkour.interrupts import sigterm_as_interrupt
-from parkour.job_config import validate_job_config
+from parkour.job_config import _override_key, validate_job_config
 
 STATE_NAME = "pipeline.json"
 
@@ -77,8 +77,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--codesign", default="", help="codesign.run overrides, in one string")
     a = ap.parse_args(argv)
     pre, cd = shlex.split(a.pretrain), shlex.split(a.codesign)
-    located = [o for o in pre + cd if o.split("=", 1)[0].lstrip("+~") in ("hydra.run.dir", "run_dir", "checkpoint")]
-    out, state_path = a.out.expanduser().resolve(), a.out.expanduser().resolve() / STATE_NAME
+    located = [o for o in pre + cd if _override_key(o) in ("hydra.run.dir", "run_dir", "checkpoint")]
+    out = a.out.expanduser().resolve()
+    state_path = out / STATE_NAME
     try:
         if located:
             raise UserError(f"{located[0]!r}: the pipeline places both stages under --out and hands the "
