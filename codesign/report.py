@@ -31,13 +31,14 @@ def _num(v, fmt=".4g") -> str:
 
 
 def _invocation_starts(events: list[dict]) -> list[bool]:
-    """Per record line, whether it is the first of a resumed invocation: a ``resume`` line, or (records written
-    before those lines existed) the restart of an attempt that has no final line, which only a resume does."""
-    if any(e.get("type") == "resume" for e in events):
-        return [e.get("type") == "resume" for e in events]
+    """Per record line, whether it is the first of a resumed invocation: a ``resume`` line, or, before the record's
+    first ``resume`` line (written by code that did not mark resumes yet), the restart of an attempt that has no
+    final line, which only a resume does. A record resumed by both kinds of code has both kinds of start."""
+    first_resume = next((i for i, e in enumerate(events) if e.get("type") == "resume"), len(events))
     finals = {(e["trial"], e.get("attempt", 0)) for e in events if e.get("type") == "trial"}
-    return [e.get("type") == "pending" and e.get("attempt", 0) > 0 and (e["trial"], e["attempt"] - 1) not in finals
-            for e in events]
+    return [e.get("type") == "resume" if i >= first_resume else
+            (e.get("type") == "pending" and e.get("attempt", 0) > 0 and (e["trial"], e["attempt"] - 1) not in finals)
+            for i, e in enumerate(events)]
 
 
 def summarize(meta: dict, events: list[dict]) -> dict:

@@ -150,6 +150,15 @@ def test_running_time_leaves_out_the_time_between_invocations(marker):
     assert t["elapsed_s"] == 2 * 3600 + 100
     assert t["invocations"] == 2 and t["running_s"] == 200
 
+    # stopped again with trial 2 in flight, resumed by code that writes resume lines: a restart before the record's
+    # first resume line still counts as a start
+    third = [("12:01:40", {"type": "pending", "trial": 2, "attempt": 0, **xi}),
+             ("18:00:00", {"type": "resume"}),
+             ("18:00:00", {"type": "pending", "trial": 2, "attempt": 1, **xi}),
+             ("18:01:40", {"type": "trial", "trial": 2, "attempt": 1, "status": "done", "fitness": 3.0, **xi})]
+    t = summarize(meta, _timed(first + second + third))["times"]
+    assert t["invocations"] == 3 and t["running_s"] == 300
+
     # one invocation, with a failed trial re-run by retry_failed: nothing is left out
     retry = [("10:02:00", {"type": "trial", "trial": 1, "attempt": 0, "status": "failed", "fitness": None, **xi}),
              ("10:02:00", {"type": "retry", "trial": 1, "attempt": 0, **xi}),
