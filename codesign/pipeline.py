@@ -22,12 +22,12 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from codesign.run import prepare
-from envs.config import compose
+from envs.config import compose, override_key
 from envs.errors import UserError, one_line
 from parkour.checkpoints import list_checkpoints
 from parkour.fileio import atomic_write_json
 from parkour.interrupts import sigterm_as_interrupt
-from parkour.job_config import _override_key, validate_job_config
+from parkour.job_config import validate_job_config
 
 STATE_NAME = "pipeline.json"
 
@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--codesign", default="", help="codesign.run overrides, in one string")
     a = ap.parse_args(argv)
     pre, cd = shlex.split(a.pretrain), shlex.split(a.codesign)
-    located = [o for o in pre + cd if _override_key(o) in ("hydra.run.dir", "run_dir", "checkpoint")]
+    located = [o for o in pre + cd if override_key(o) in ("hydra.run.dir", "run_dir", "checkpoint")]
     out = a.out.expanduser().resolve()
     state_path = out / STATE_NAME
     try:

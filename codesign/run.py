@@ -28,7 +28,7 @@ from codesign.loop import CodesignLoop, LoopSettings
 from codesign.record import TrialRecord
 from codesign.report import write_report
 from codesign.space import SearchSpace
-from envs.config import compose
+from envs.config import compose, override_key
 from envs.errors import UserError
 from envs.warp_runtime import resolve_cache_dir
 
@@ -138,7 +138,7 @@ def resume_config(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, li
 
 def task_overrides(argv: list[str]) -> list[str]:
     """The overrides that configure the run (those of the hydra node, e.g. hydra.run.dir, do not)."""
-    return [a for a in argv if a.split("=", 1)[0].lstrip("+~").replace("/", ".").split(".")[0] != "hydra"]
+    return [a for a in argv if override_key(a).replace("/", ".").split(".")[0] != "hydra"]
 
 
 def main(argv: list[str] | None = None) -> int:

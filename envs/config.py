@@ -24,7 +24,8 @@ _UNKNOWN_OPTION = re.compile(
     r"Could not find '([^'/]+)/([^']+)'\s+Available options in '[^']+':\s+(.*?)\s+Config search")
 
 
-def _override_key(override: str) -> str:
+def override_key(override: str) -> str:
+    """The dotted key of a command-line override: `+a.b=1`, `~a.b` and `a.b=1` all give `a.b`."""
     return override.split("=", 1)[0].lstrip("+~")
 
 
@@ -55,7 +56,7 @@ def _explained(message: str, name: str | None, overrides: list[str]) -> str:
 
 
 def _closest_key(bad: str, name: str | None, overrides: list[str]) -> str | None:
-    rest = [o for o in overrides if _override_key(o) != bad]
+    rest = [o for o in overrides if override_key(o) != bad]
     for attempt in (rest, []):  # the other overrides may pick groups whose keys the misspelt one meant
         try:
             cfg = hydra_compose(config_name=name, overrides=attempt)

@@ -14,11 +14,11 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
-from envs.config import compose
+from envs.config import compose, override_key
 from envs.errors import UserError, one_line
 from parkour import api, jobs
 from parkour.interrupts import sigterm_as_interrupt
-from parkour.job_config import RUN_LOCATION_KEYS, _override_key, resume_overrides, validate_job_config
+from parkour.job_config import RUN_LOCATION_KEYS, resume_overrides, validate_job_config
 
 USAGE = """usage: python -m parkour.{job} [key=value ...]   (Hydra overrides)
   e.g. experiment=smoke device=cuda:0 env.num_envs=6144 runner.max_iterations=6000 seed=2
@@ -41,7 +41,7 @@ def _run(job: str, argv: list[str]) -> int:
     jobs.check_writable(run_dir)
     if job == "evaluate" and cfg.evaluate.out_json:
         jobs.check_writable(Path(str(cfg.evaluate.out_json)).parent, "directory of evaluate.out_json")
-    saved = [o for o in overrides if _override_key(o) not in RUN_LOCATION_KEYS]
+    saved = [o for o in overrides if override_key(o) not in RUN_LOCATION_KEYS]
 
     if job == "pretrain":
         out = api.pretrain(cfg, run_dir, overrides=saved)

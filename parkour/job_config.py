@@ -12,7 +12,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from envs.config import device_error
+from envs.config import device_error, override_key
 from envs.errors import UserError, one_line
 from envs.morphology import validate_bounds, validate_xi
 from parkour.config_rules import check_config
@@ -30,10 +30,6 @@ RUN_LOCATION_KEYS = ("resume", "hydra.run.dir")
 
 
 # --------------------------------------------------------------------------------------------------- resumed runs
-def _override_key(override: str) -> str:
-    return override.split("=", 1)[0].lstrip("+~")
-
-
 def resume_overrides(run_dir: Path, overrides: list[str]) -> list[str]:
     """The overrides a resumed run is composed with: the saved ones, plus the few that may change (RESUME_MUTABLE).
 
@@ -43,15 +39,15 @@ def resume_overrides(run_dir: Path, overrides: list[str]) -> list[str]:
     if not saved_file.is_file():
         raise UserError(f"resume=true but {run_dir} has no overrides.json (not a run dir of this project)")
     saved = json.loads(saved_file.read_text())
-    extra = [o for o in overrides if _override_key(o) not in RUN_LOCATION_KEYS and o not in saved]
-    bad = [o for o in extra if _override_key(o) not in RESUME_MUTABLE]
+    extra = [o for o in overrides if override_key(o) not in RUN_LOCATION_KEYS and o not in saved]
+    bad = [o for o in extra if override_key(o) not in RESUME_MUTABLE]
     if bad:
         raise UserError(
             f"resume=true continues the run saved in {run_dir} (overrides {saved}); {bad[0]!r} would change it "
             f"(only {', '.join(RESUME_MUTABLE)} may change)"
         )
-    changed = {_override_key(o) for o in extra}
-    return [o for o in saved if _override_key(o) not in changed] + extra
+    changed = {override_key(o) for o in extra}
+    return [o for o in saved if override_key(o) not in changed] + extra
 
 
 # ------------------------------------------------------------------------------------------------------ validation

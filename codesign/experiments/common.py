@@ -18,7 +18,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from codesign.offline.policy import is_offline
-from envs.config import compose
+from envs.config import compose, override_key
 from envs.errors import UserError
 from envs.morphology import sample_xi as draw
 from parkour import api, jobs
@@ -56,7 +56,7 @@ def config_for(job: str, overrides: list[str], checkpoint: str | None = None):
     """conf/<job>.yaml + overrides; algo=<the checkpoint's> is added unless an algo override is given, so that a
     D-Reg policy and a Normal-PPO policy can be evaluated side by side (the env does not depend on algo)."""
     ov = list(overrides)
-    if checkpoint is not None and not any(o.split("=", 1)[0].lstrip("+~") == "algo" for o in ov):
+    if checkpoint is not None and not any(override_key(o) == "algo" for o in ov):
         algo = checkpoint_algo(checkpoint)
         if algo:
             ov.append(f"algo={algo}")
